@@ -1,6 +1,7 @@
 """RMRegressorCV: K-fold search over n_components, alpha and weight_scale in one
 pass over the data per weight scale."""
 
+import functools
 import warnings
 from numbers import Integral, Real
 
@@ -25,11 +26,14 @@ from rmr_sklearn._mapping import (
     block_sizes,
     mapping_blocks,
 )
+from rmr_sklearn._model_selection import BlockKFold
 from rmr_sklearn._parallel import thread_count
 from rmr_sklearn._regressor import RMRegressor
 from rmr_sklearn._selection import (
     SCORERS,
+    best_candidate,
     fold_labels,
+    gap_rmse,
     grid_positions,
     score_splits,
     search_results,
@@ -46,6 +50,12 @@ __all__ = ["RMRegressorCV"]
 _FINE_STEPS = (-1, 0, 1)
 _BLOCK_RATIOS = (4.0, 16.0)
 _BLOCK_PENALTY_RATIOS = 10.0 ** np.arange(0, 9, 2)
+
+# Spatial folds choose for the holes; the candidates they may choose from are
+# those within 2% of the best RMSE at random gaps (shuffled folds of this
+# many splits), which keeps the accuracy between the samples.
+_SPATIAL_GAP_TOLERANCE = 0.02
+_GAP_SPLITS = 5
 
 
 def _block_structure(n_components):
@@ -163,6 +173,17 @@ class RMRegressorCV(RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
         (KFold, GroupKFold, LeaveOneGroupOut, ...) one pass serves all folds;
         otherwise (ShuffleSplit, repeated splits) each split's statistics are
         accumulated on their own, still without materialising features.
+    gap_tolerance : "auto", float >= 0 or None, default="auto"
+        Keeps the accuracy between the samples when ``cv`` holds out whole
+        regions. With a number, every candidate is also scored on shuffled
+        5-fold splits of the rows ("gaps", from the same pass: one group per
+        fold and gap fold), and the chosen one is the best on ``cv`` among the
+        candidates whose RMSE at the gaps is within a factor
+        ``1 + gap_tolerance`` of the smallest. None chooses the best on ``cv``
+        alone, as GridSearchCV does. "auto" is 0.02 when ``cv`` is a
+        :class:`~rmr_sklearn.BlockKFold` (or verde's), None otherwise. A
+        number needs folds that partition the rows, and holds one M x M
+        matrix per (fold, gap fold) pair during each pass (see :ref:`holes`).
     scoring : {"neg_mean_squared_error", "neg_root_mean_squared_error", "r2"}, \
             default="neg_mean_squared_error"
         Score to maximise, computed from the statistics of the scored rows
@@ -197,11 +218,15 @@ class RMRegressorCV(RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
         (and ``param_block_penalty`` for a multi-scale mapping),
         ``split{k}_test_score``, ``mean_test_score``, ``std_test_score``,
         ``rank_test_score`` (and the train scores with
-        ``return_train_score=True``). Candidates are in
-        :class:`~sklearn.model_selection.ParameterGrid` order. There are no
-        fit or score times: the candidates are not fitted one by one.
+        ``return_train_score=True``), and with a gap tolerance
+        ``mean_gap_rmse``, each candidate's RMSE at the gaps. Candidates are
+        in :class:`~sklearn.model_selection.ParameterGrid` order. There are
+        no fit or score times: the candidates are not fitted one by one.
     best_index_ : int
-        Index of the best candidate in ``cv_results_``.
+        Index of the chosen candidate in ``cv_results_``: the top of
+        ``rank_test_score``, or with a gap tolerance the best of the
+        candidates within it (as a callable ``refit`` of GridSearchCV
+        chooses).
     best_params_ : dict
         Parameters of the best candidate (``alpha``, ``n_components``,
         ``weight_scale``), ready for ``RMRegressor(**best_params_)``.
@@ -217,6 +242,8 @@ class RMRegressorCV(RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
         Selected per-block penalty factors; None for a one-block mapping.
     n_splits_ : int
         Number of cross-validation splits.
+    gap_tolerance_ : float or None
+        The gap tolerance used ("auto" resolved).
     best_estimator_ : RMRegressor
         The best candidate fitted on all the data (with ``refit=True``); its
         ``random_state`` is the integer seed of the mapping, so fitting it
@@ -291,6 +318,11 @@ class RMRegressorCV(RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
         "bias_distribution": MAPPING_PARAMETER_CONSTRAINTS["bias_distribution"],
         "standardize": MAPPING_PARAMETER_CONSTRAINTS["standardize"],
         "cv": ["cv_object"],
+        "gap_tolerance": [
+            StrOptions({"auto"}),
+            Interval(Real, 0, None, closed="left"),
+            None,
+        ],
         "scoring": [StrOptions(set(SCORERS))],
         "fit_intercept": ["boolean"],
         "return_train_score": ["boolean"],
@@ -311,6 +343,7 @@ class RMRegressorCV(RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
         bias_distribution=MAPPING_DEFAULTS["bias_distribution"],
         standardize=MAPPING_DEFAULTS["standardize"],
         cv=None,
+        gap_tolerance="auto",
         scoring="neg_mean_squared_error",
         fit_intercept=True,
         return_train_score=False,
@@ -329,6 +362,7 @@ class RMRegressorCV(RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
         self.bias_distribution = bias_distribution
         self.standardize = standardize
         self.cv = cv
+        self.gap_tolerance = gap_tolerance
         self.scoring = scoring
         self.fit_intercept = fit_intercept
         self.return_train_score = return_train_score
@@ -469,18 +503,54 @@ class RMRegressorCV(RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
 
     # -- one weight scale ----------------------------------------------------
 
-    def _split_stats(self, mapping, data, splits, labels):
-        """The statistics of all rows, and an iterator over the (train, test)
-        statistics of every split, one split at a time."""
+    def _gap_tolerance(self):
+        if self.gap_tolerance != "auto":
+            return self.gap_tolerance
+        cv = type(self.cv)
+        spatial = issubclass(cv, BlockKFold) or (
+            cv.__name__ == "BlockKFold" and cv.__module__.split(".")[0] == "verde"
+        )
+        return _SPATIAL_GAP_TOLERANCE if spatial else None
+
+    def _split_stats(self, mapping, data, splits, labels, gap_labels=None):
+        """The statistics of all rows, an iterator over the (train, test)
+        statistics of every split, one split at a time, and one over the gap
+        folds' (None without ``gap_labels``)."""
         y_offset, s_offset = self._references(data, mapping)
         if labels is not None:
-            parts = self._stats(
-                mapping, data, y_offset, s_offset, labels, n_groups=len(splits) + 1
-            )
+            n_folds = len(splits) + 1  # the last: rows in no test set
+            if gap_labels is None:
+                parts = self._stats(
+                    mapping, data, y_offset, s_offset, labels, n_groups=n_folds
+                )
+                gap_folds = None
+            else:
+                # One group per (fold, gap fold) cell: each fold and each gap
+                # fold is a sum of cells, so one pass serves both partitions.
+                n_gap = int(gap_labels.max()) + 1
+                cells = self._stats(
+                    mapping,
+                    data,
+                    y_offset,
+                    s_offset,
+                    labels * n_gap + gap_labels,
+                    n_groups=n_folds * n_gap,
+                )
+                gap_folds = [_summed(cells[g::n_gap], copy=True) for g in range(n_gap)]
+                parts = [
+                    _summed(cells[k * n_gap : (k + 1) * n_gap], copy=False)
+                    for k in range(n_folds)
+                ]
+                del cells
             total, folds = parts[-1], parts[:-1]
             for fold in folds:
                 total.iadd(fold)
-            return total, ((total - fold, fold) for fold in folds)
+            gap_splits = (
+                None
+                if gap_folds is None
+                else ((total - fold, fold) for fold in gap_folds)
+            )
+            return total, ((total - fold, fold) for fold in folds), gap_splits
 
         def stats_of(rows):
             (stats,) = self._stats(mapping, data.subset(rows), y_offset, s_offset)
@@ -500,7 +570,7 @@ class RMRegressorCV(RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
                 else:
                     yield stats_of(train), test_stats
 
-        return total, each_split()
+        return total, each_split(), None
 
     # -- public API -------------------------------------------------------------
 
@@ -553,44 +623,82 @@ class RMRegressorCV(RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
                 "LeaveOneGroupOut, ...) so that one pass over the chunks gives every "
                 "fold's statistics; the splits given overlap or leave rows out."
             )
+        tolerance = self._gap_tolerance()
+        gap_labels = None
+        if tolerance is not None:
+            if labels is None:
+                raise ValueError(
+                    f"gap_tolerance={tolerance!r} scores the gap folds from the "
+                    "pass that sums the cv folds, which needs cv folds that "
+                    "partition the rows; these splits overlap or leave rows out. "
+                    "Use gap_tolerance=None with them."
+                )
+            gap_labels = _gap_labels(data.n_samples, params["random_state"])
         n_threads = thread_count(self.n_jobs, len(splits))
-        # Folds (or a split and the total), the best scale's total for the
-        # refit, and per scoring thread a split's training statistics and solve.
-        held = (len(splits) + 1 if labels is not None else 2) + 1 + 3 * n_threads
+        # Per pass: the folds (or a split and the total), or with gap folds
+        # their cells and the gap folds; the totals a refit may need (every
+        # scale's when the choice waits for all gap scores); and per scoring
+        # thread a split's training statistics and solve.
+        if gap_labels is None:
+            per_pass = len(splits) + 1 if labels is not None else 2
+        else:
+            n_gap = int(gap_labels.max()) + 1
+            per_pass = (len(splits) + 2) * n_gap
+        kept = len(grid["weight_scale"]) if tolerance is not None else 1
+        held = per_pass + kept + 3 * n_threads
         try:
             check_gram_fits_memory(top, n_matrices=held)
         except MemoryError as exc:
             raise MemoryError(
-                f"{exc} RMRegressorCV holds one such matrix per fold besides those "
-                "of the fit: fewer folds also help."
+                f"{exc} RMRegressorCV holds one such matrix per fold "
+                + ("and gap fold pair " if gap_labels is not None else "")
+                + "besides those of the fit: fewer folds"
+                + (" or gap_tolerance=None" if gap_labels is not None else "")
+                + " also help."
             ) from exc
 
-        test_scores, train_scores, singular = [], [], []
-        best = None  # (score, candidate position, weight scale, total statistics)
+        score = functools.partial(
+            score_splits,
+            grid=distinct,
+            fit_intercept=self.fit_intercept,
+            n_threads=n_threads,
+        )
+        test_scores, train_scores, gap_scores, singular = [], [], [], []
+        totals = {}  # weight scale position -> statistics of all rows, for the refit
+        best = None  # (score, -position) of the best candidate so far
         for i_scale, weight_scale in enumerate(grid["weight_scale"]):
             mapping = self._mapping_for(
                 data, params, n_components=structure or top, weight_scale=weight_scale
             )
-            total, split_stats = self._split_stats(mapping, data, splits, labels)
-            scores, train, systems = score_splits(
+            total, split_stats, gap_stats = self._split_stats(
+                mapping, data, splits, labels, gap_labels
+            )
+            scores, train, systems = score(
                 split_stats,
-                distinct,
                 scoring=self.scoring,
-                fit_intercept=self.fit_intercept,
                 return_train=self.return_train_score,
-                n_threads=n_threads,
             )
             test_scores.append(scores)
             train_scores.append(train)
             singular += systems
-            candidate = _best_of_scale(scores, grid, i_scale)
-            if self.refit and (best is None or candidate > best[:2]):
-                best = (*candidate, weight_scale, total)
-            del total, split_stats
+            if gap_stats is not None:
+                gap, _, systems = score(
+                    gap_stats, scoring="neg_mean_squared_error", return_train=False
+                )
+                gap_scores.append(gap)
+                singular += systems
+            if self.refit and gap_stats is not None:
+                totals[i_scale] = total  # the choice waits for every scale
+            elif self.refit:
+                candidate = _best_of_scale(scores, grid, i_scale)
+                if best is None or candidate > best:
+                    best, totals = candidate, {i_scale: total}
+            del total, split_stats, gap_stats
 
         if singular:
+            n_solved = len(splits) + (n_gap if gap_labels is not None else 0)
             n_systems = (
-                len(splits)
+                n_solved
                 * len(grid["weight_scale"])
                 * np.prod([len(values) for values in distinct])
             )
@@ -610,8 +718,15 @@ class RMRegressorCV(RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
             np.stack(test_scores, axis=1),
             np.stack(train_scores, axis=1) if self.return_train_score else None,
         )
+        gaps = None
+        if gap_scores:
+            gaps = gap_rmse(grid, np.stack(gap_scores, axis=1))
+            self.cv_results_["mean_gap_rmse"] = gaps
         self.n_splits_ = len(splits)
-        self.best_index_ = int(self.cv_results_["rank_test_score"].argmin())
+        self.gap_tolerance_ = tolerance
+        self.best_index_ = best_candidate(
+            self.cv_results_["mean_test_score"], gaps, tolerance
+        )
         self.best_params_ = self.cv_results_["params"][self.best_index_]
         self.best_score_ = float(self.cv_results_["mean_test_score"][self.best_index_])
         self.n_components_ = self.best_params_["n_components"]
@@ -622,7 +737,8 @@ class RMRegressorCV(RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
         for name in ("best_estimator_", "mapping_", "coef_", "intercept_"):
             self.__dict__.pop(name, None)
         if self.refit:
-            self._refit(data, params, best[-1])
+            positions = [at for _, at in grid_positions(grid)]
+            self._refit(data, params, totals[positions[self.best_index_][0]])
         return self
 
     def _refit(self, data, params, total):
@@ -703,6 +819,21 @@ class RMRegressorCV(RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
                 "RMRegressor(**best_params_)."
             )
         return super().predict(X, return_std=return_std)
+
+
+def _gap_labels(n_samples, seed):
+    """The gap fold of every row: shuffled K folds, as the default cv's."""
+    labels = np.empty(n_samples, dtype=np.intp)
+    gap_folds = KFold(min(_GAP_SPLITS, n_samples), shuffle=True, random_state=seed)
+    for g, (_, test) in enumerate(gap_folds.split(np.empty((n_samples, 1)))):
+        labels[test] = g
+    return labels
+
+
+def _summed(parts, *, copy):
+    """The sum of statistics, into a copy of the first or into the first."""
+    first = parts[0].copy() if copy else parts[0]
+    return functools.reduce(lambda into, part: into.iadd(part), parts[1:], first)
 
 
 def _best_of_scale(scores, grid, i_scale):

@@ -18,8 +18,11 @@ from rmr_sklearn._solve import ridge_path
 
 __all__ = [
     "SCORERS",
+    "best_candidate",
     "fold_labels",
+    "gap_rmse",
     "grid_positions",
+    "per_candidate",
     "residual_sum_of_squares",
     "score_splits",
     "search_results",
@@ -243,6 +246,37 @@ def grid_positions(grid):
         )
 
 
+def per_candidate(positions, scores):
+    """Scores of the distinct values, ``scores[k, scale, penalty, m, alpha]``,
+    laid out per split and candidate: shape (n_splits, n_candidates), the
+    candidates at ``positions`` (from :func:`grid_positions`)."""
+    return np.stack([scores[(slice(None), *at)] for at in positions], axis=1)
+
+
+def gap_rmse(grid, gap_scores):
+    """Each candidate's root mean squared error over the gap folds, in
+    ParameterGrid order, from their ``neg_mean_squared_error`` scores laid out
+    as :func:`grid_positions` says."""
+    positions = [at for _, at in grid_positions(grid)]
+    return np.sqrt(-per_candidate(positions, gap_scores).mean(axis=0))
+
+
+def best_candidate(mean_test_score, gap_rmse=None, gap_tolerance=None):
+    """Index of the chosen candidate.
+
+    The highest mean test score, the first in ParameterGrid order among ties
+    (non-finite means rank last), as GridSearchCV chooses; with ``gap_rmse``,
+    only among the candidates whose RMSE at the gaps is within a factor
+    ``1 + gap_tolerance`` of the smallest.
+    """
+    mean = np.where(np.isfinite(mean_test_score), mean_test_score, -np.inf)
+    if gap_rmse is not None:
+        gap_rmse = np.where(np.isfinite(gap_rmse), gap_rmse, np.inf)
+        eligible = gap_rmse <= (1.0 + gap_tolerance) * gap_rmse.min()
+        mean = np.where(eligible, mean, -np.inf)
+    return int(np.argmax(mean))
+
+
 def search_results(grid, test_scores, train_scores):
     """``cv_results_`` in ParameterGrid order, as GridSearchCV lays it out.
 
@@ -270,14 +304,10 @@ def search_results(grid, test_scores, train_scores):
             column = np.array(values)
         results[f"param_{name}"] = np.ma.MaskedArray(column, mask=False)
 
-    def flatten(scores):
-        # scores[k, scale, penalty, m, alpha] -> (n_splits, n_candidates)
-        return np.stack([scores[(slice(None), *at)] for at in positions], axis=1)
-
     for kind, scores in (("test", test_scores), ("train", train_scores)):
         if scores is None:
             continue
-        per_split = flatten(scores)
+        per_split = per_candidate(positions, scores)
         for k, split_scores in enumerate(per_split):
             results[f"split{k}_{kind}_score"] = split_scores
         mean = per_split.mean(axis=0)

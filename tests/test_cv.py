@@ -456,3 +456,65 @@ def test_bad_multi_scale_grids_are_named(params, match):
     X, y = _dem(100)
     with pytest.raises(ValueError, match=match):
         RMRegressorCV(**params, cv=3).fit(X, y)
+
+
+# -- spatial folds with a gap tolerance -------------------------------------
+
+
+def _block_folds():
+    from rmr_sklearn import BlockKFold
+
+    return BlockKFold(shape=6, random_state=0, test_blocks="interior")
+
+
+@pytest.mark.parametrize("grid", [GRID, {"n_components": [BLOCKS]}])
+def test_gap_tolerance_chooses_best_on_blocks_among_good_at_gaps(grid, mapped_rows):
+    X, y = _dem(500)
+    params = {**grid, "random_state": 0}
+    search = RMRegressorCV(**params, cv=_block_folds(), gap_tolerance=0.05).fit(X, y)
+    # One pass per weight scale serves both partitions.
+    scales = {str(s) for s in search.cv_results_["param_weight_scale"]}
+    assert sum(mapped_rows) == len(scales) * y.size
+    # The gap folds are the default cv's shuffled folds, scored from the cells.
+    random = RMRegressorCV(**params).fit(X, y)
+    gaps = search.cv_results_["mean_gap_rmse"]
+    assert_allclose(gaps**2, -random.cv_results_["mean_test_score"], rtol=1e-8)
+    # The block scores are those without the tolerance; only the choice moves.
+    plain = RMRegressorCV(**params, cv=_block_folds(), gap_tolerance=None).fit(X, y)
+    assert "mean_gap_rmse" not in plain.cv_results_
+    assert_allclose(
+        search.cv_results_["mean_test_score"], plain.cv_results_["mean_test_score"]
+    )
+    eligible = np.flatnonzero(gaps <= 1.05 * gaps.min())
+    scores = search.cv_results_["mean_test_score"]
+    assert search.best_index_ == eligible[np.argmax(scores[eligible])]
+    assert search.best_score_ == scores[search.best_index_]
+    # A tolerance of 0 keeps only the best at the gaps: the random search's
+    # choice; and the refit is that candidate's RMRegressor on all rows.
+    strict = RMRegressorCV(**params, cv=_block_folds(), gap_tolerance=0.0).fit(X, y)
+    assert strict.best_params_ == random.best_params_
+    fresh = RMRegressor(**strict.best_params_, random_state=0).fit(X, y)
+    assert_allclose(strict.predict(X), fresh.predict(X), rtol=1e-8)
+
+
+def test_gap_tolerance_auto_applies_to_block_folds_only():
+    X, y = _dem(300)
+    grid = {"n_components": [20, 60], "alphas": [1e-2, 1.0], "random_state": 0}
+    blocks = RMRegressorCV(**grid, cv=_block_folds()).fit(X, y)
+    assert blocks.gap_tolerance_ == 0.02 and "mean_gap_rmse" in blocks.cv_results_
+    for cv in (None, 4, KFold(4, shuffle=True, random_state=1)):
+        search = RMRegressorCV(**grid, cv=cv).fit(X, y)
+        assert search.gap_tolerance_ is None
+        assert "mean_gap_rmse" not in search.cv_results_
+
+
+def test_gap_tolerance_needs_partitioning_folds():
+    X, y = _dem(200)
+    search = RMRegressorCV(
+        n_components=[20],
+        alphas=[1.0],
+        cv=ShuffleSplit(3, random_state=0),
+        gap_tolerance=0.02,
+    )
+    with pytest.raises(ValueError, match="partition the rows.*gap_tolerance=None"):
+        search.fit(X, y)

@@ -265,12 +265,12 @@ def best_candidate(mean_test_score, gap_rmse=None, gap_tolerance=None):
     """Index of the chosen candidate.
 
     The highest mean test score, the first in ParameterGrid order among ties
-    (non-finite means rank last), as GridSearchCV chooses; with ``gap_rmse``,
-    only among the candidates whose RMSE at the gaps is within a factor
-    ``1 + gap_tolerance`` of the smallest.
+    (non-finite means rank last), as GridSearchCV chooses; with a
+    ``gap_tolerance``, only among the candidates whose RMSE at the gaps,
+    ``gap_rmse``, is within a factor ``1 + gap_tolerance`` of the smallest.
     """
     mean = np.where(np.isfinite(mean_test_score), mean_test_score, -np.inf)
-    if gap_rmse is not None:
+    if gap_tolerance is not None:
         gap_rmse = np.where(np.isfinite(gap_rmse), gap_rmse, np.inf)
         eligible = gap_rmse <= (1.0 + gap_tolerance) * gap_rmse.min()
         mean = np.where(eligible, mean, -np.inf)

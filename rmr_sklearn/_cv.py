@@ -273,7 +273,9 @@ class RMRegressorCV(RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
     ``n_components`` M (the same as one :class:`RMRegressor` fit), plus one
     M x M Cholesky factorisation per fold and alpha, and O(m²) work per
     candidate and fold. Memory: one M x M matrix per fold in addition to a
-    fit's, refused up front (``MemoryError``) when it would not fit.
+    fit's, refused up front (``MemoryError``) when it would not fit. With a
+    gap tolerance, one per (fold, gap fold) pair during a pass and one per
+    weight scale until the choice, and the gap folds' factorisations too.
 
     A system that is numerically singular (tiny alpha) is solved as
     :class:`RMRegressor` solves it, by the minimum-norm solution, with one
@@ -612,7 +614,8 @@ class RMRegressorCV(RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
         params = self._fit_mapping_parameters()
         splits = self._splits(
             data.X,
-            data.Y[:, 0] if data.single_target else data.Y,
+            # A dask single target stays 1-d; a numpy one is a column.
+            data.Y[:, 0] if data.single_target and data.Y.ndim == 2 else data.Y,
             groups,
             params["random_state"],
         )

@@ -250,3 +250,25 @@ def test_processes_cluster(data):
         dask_fit.fit(*_as_dask(X, Y))
     numpy_fit = _model(random_state=0).fit(X, Y)
     assert_allclose(dask_fit.predict(X), numpy_fit.predict(X), rtol=1e-8, atol=1e-10)
+
+
+def test_rmregressorcv_block_folds_with_gap_tolerance_on_dask_arrays(client, data):
+    from rmr_sklearn import BlockKFold
+
+    X, Y, _ = data
+    params = {
+        "n_components": [20, 60],
+        "alphas": [1e-3, 1.0],
+        "weight_scales": [1.0, 2.0],
+        "cv": BlockKFold(shape=6, random_state=0, test_blocks="interior"),
+        "random_state": 0,
+    }
+    # A single target: dask keeps it 1-d.
+    numpy_fit = RMRegressorCV(**params).fit(X, Y[:, 0])
+    dask_fit = RMRegressorCV(**params).fit(*_as_dask(X, Y[:, 0]))
+    assert numpy_fit.gap_tolerance_ == dask_fit.gap_tolerance_ == 0.02
+    for key in ("mean_test_score", "mean_gap_rmse"):
+        assert_allclose(
+            dask_fit.cv_results_[key], numpy_fit.cv_results_[key], rtol=1e-8
+        )
+    assert dask_fit.best_params_ == numpy_fit.best_params_

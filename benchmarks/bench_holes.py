@@ -12,9 +12,18 @@ scored by its RMSE in each hole and at the gaps:
 - ``RMRegressor()`` with its defaults (one scale, "auto");
 - ``RMRegressorCV()``: one scale, searched by random 5-fold CV;
 - ``RMRegressorCV(cv=BlockKFold(...))``: one scale, searched by spatial CV;
-- ``RMRegressorCV(n_components=[(500, 1500)], cv=BlockKFold(...))``: two
-  blocks (coarse and fine), their scales and per-block penalties searched by
-  spatial CV with the defaults of the grid: nothing tuned by hand.
+- ``RMRegressorCV(n_components=[(500, 1500)], weight_distribution="normal",
+  cv=BlockKFold(...))``: two blocks (coarse and fine) of Gaussian-kernel
+  features, their scales and per-block penalties searched by spatial CV with
+  the defaults of the grid: no penalty or scale tuned by hand.
+
+The spatial searches use their default ``gap_tolerance`` (0.02 for block
+folds): the candidates they choose from are within 2% of the best RMSE on
+random folds. Each is followed by the choices of the same search under other
+tolerances, refitted: "no gap tol." is the best on the spatial folds alone;
+for the two-scale search also tolerances 0, 1%, 5% and 10%.
+``--two-scale-weights uniform`` gives the two-scale search the estimators'
+default uniform weights instead.
 
 The blocks of the spatial folds are an eighth of the data's extent on a
 side, and only interior blocks (data on every side, as around a hole) are
@@ -33,7 +42,7 @@ below cubic griddata's on every hole, and its gap RMSE within 5% of the best
 single-scale RMR's.
 
     python benchmarks/bench_holes.py [--planet PATH] [--only window|dem|terrain|planet]
-        [--test-blocks interior|all]
+        [--test-blocks interior|all] [--two-scale-weights normal|uniform|student_t]
 """
 
 import argparse
@@ -47,12 +56,15 @@ from scipy.interpolate import RBFInterpolator, griddata
 from sklearn.neighbors import KNeighborsRegressor
 
 from rmr_sklearn import BlockKFold, RMRegressor, RMRegressorCV
+from rmr_sklearn._selection import best_candidate
 from rmr_sklearn.datasets import load_jacksboro_dem, load_xyz, make_terrain
 
 SEED = 0
 GAP_SHARE = 0.1
 BLOCKS_PER_SIDE = 8
 TWO_BLOCKS = (500, 1500)
+# Tolerances besides the default 0.02 whose choices are reported.
+OTHER_TOLERANCES = (0.0, 0.01, 0.05, 0.1, None)
 
 
 def cut(X, y, holes, seed):
@@ -100,16 +112,21 @@ def interpolators():
     }
 
 
-def rmr_models(extent, test_blocks):
+def rmr_models(extent, settings):
     folds = BlockKFold(
-        spacing=extent / BLOCKS_PER_SIDE, random_state=SEED, test_blocks=test_blocks
+        spacing=extent / BLOCKS_PER_SIDE,
+        random_state=SEED,
+        test_blocks=settings.test_blocks,
     )
     return {
         "RMR default": RMRegressor(random_state=SEED),
         "RMR 1 scale, random CV": RMRegressorCV(random_state=SEED),
         "RMR 1 scale, spatial CV": RMRegressorCV(cv=folds, random_state=SEED),
         "RMR 2 scales, spatial CV": RMRegressorCV(
-            n_components=[TWO_BLOCKS], cv=folds, random_state=SEED
+            n_components=[TWO_BLOCKS],
+            weight_distribution=settings.two_scale_weights,
+            cv=folds,
+            random_state=SEED,
         ),
     }
 
@@ -118,7 +135,7 @@ def rmse(pred, truth):
     return float(np.sqrt(np.mean((pred - truth) ** 2)))
 
 
-def run_scenario(name, X, y, holes, test_blocks):
+def run_scenario(name, X, y, holes, settings):
     train, gaps, in_hole = cut(X, y, holes, SEED)
     sides = [side for _, _, side in holes]
     print(
@@ -130,14 +147,33 @@ def run_scenario(name, X, y, holes, test_blocks):
         + " =="
     )
     queries = [gaps, *in_hole]
-    header = f"{'method':26s} {'gaps':>9s} " + " ".join(
+    header = f"{'method':40s} {'gaps':>9s} " + " ".join(
         f"{'hole ' + format(side, '.4g'):>11s}" for side in sides
     )
     print(header + f" {'fit s':>7s}")
     X_train, y_train = X[train], y[train]
     extent = float(np.max(np.ptp(X_train, axis=0)))
     rows = {}
-    methods = {**interpolators(), **rmr_models(extent, test_blocks)}
+
+    def report(method, scores, elapsed, params=None):
+        rows[method] = scores
+        print(
+            f"{method:40s} {scores[0]:9.4g} "
+            + " ".join(f"{s:11.4g}" for s in scores[1:])
+            + f" {elapsed:7.1f}"
+        )
+        if params is not None:
+            chosen = {
+                key: (
+                    tuple(round(v, 3) for v in value)
+                    if isinstance(value, tuple)
+                    else round(value, 4)
+                )
+                for key, value in params.items()
+            }
+            print(f"{'':40s} chose {chosen}")
+
+    methods = {**interpolators(), **rmr_models(extent, settings)}
     for method, model in methods.items():
         start = time.perf_counter()
         if callable(model) and not hasattr(model, "fit"):
@@ -146,31 +182,44 @@ def run_scenario(name, X, y, holes, test_blocks):
             bounds = np.cumsum([0] + [int(q.sum()) for q in queries])
             preds = [pred[a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
         else:
-            with warnings.catch_warnings():
-                # Holes lie inside the domain; the far-outside warning and the
-                # search's singular-system warnings are not what is measured.
-                warnings.simplefilter("ignore")
-                model.fit(X_train, y_train)
-                preds = [model.predict(X[q]) for q in queries]
-        elapsed = time.perf_counter() - start
+            preds = fit_predict(model, X_train, y_train, X, queries)
         scores = [rmse(p, y[q]) for p, q in zip(preds, queries, strict=True)]
-        rows[method] = scores
-        print(
-            f"{method:26s} {scores[0]:9.4g} "
-            + " ".join(f"{s:11.4g}" for s in scores[1:])
-            + f" {elapsed:7.1f}"
+        report(
+            method,
+            scores,
+            time.perf_counter() - start,
+            getattr(model, "best_params_", None),
         )
-        if hasattr(model, "best_params_"):
-            chosen = {
-                key: (
-                    tuple(round(v, 3) for v in value)
-                    if isinstance(value, tuple)
-                    else round(value, 4)
-                )
-                for key, value in model.best_params_.items()
-            }
-            print(f"{'':26s} chose {chosen}")
+        if getattr(model, "gap_tolerance_", None) is None:
+            continue
+        # What the gap tolerance changes: the same search's choice under other
+        # tolerances (None: on the spatial folds alone), refitted.
+        results = model.cv_results_
+        for tolerance in OTHER_TOLERANCES if "2 scales" in method else [None]:
+            start = time.perf_counter()
+            chosen = best_candidate(
+                results["mean_test_score"], results["mean_gap_rmse"], tolerance
+            )
+            params = results["params"][chosen]
+            refit = RMRegressor(
+                **params,
+                weight_distribution=model.weight_distribution,
+                random_state=SEED,
+            )
+            preds = fit_predict(refit, X_train, y_train, X, queries)
+            scores = [rmse(p, y[q]) for p, q in zip(preds, queries, strict=True)]
+            label = "no gap tol." if tolerance is None else f"gap tol. {tolerance:g}"
+            report(f"{method}, {label}", scores, time.perf_counter() - start, params)
     return rows
+
+
+def fit_predict(model, X_train, y_train, X, queries):
+    with warnings.catch_warnings():
+        # Holes lie inside the domain; the far-outside warning and the
+        # search's singular-system warnings are not what is measured.
+        warnings.simplefilter("ignore")
+        model.fit(X_train, y_train)
+        return [model.predict(X[q]) for q in queries]
 
 
 def verdict(rows):
@@ -191,7 +240,7 @@ def verdict(rows):
     )
 
 
-def dem_scenario(test_blocks):
+def dem_scenario(settings):
     dem = load_jacksboro_dem()
     rows, cols = dem.grid_shape
     cells = np.arange(rows * cols).reshape(rows, cols)
@@ -207,10 +256,10 @@ def dem_scenario(test_blocks):
         (0.6 * width, 0.15 * height, 25 * cell),
         (0.35 * width, 0.55 * height, 50 * cell),
     ]
-    return run_scenario("jacksboro DEM (every other cell)", X, y, holes, test_blocks)
+    return run_scenario("jacksboro DEM (every other cell)", X, y, holes, settings)
 
 
-def dem_window_scenario(test_blocks):
+def dem_window_scenario(settings):
     """The size of the issue's throwaway experiment: an 87 x 61 cell window
     of the DEM, half its cells kept, one hole of 16 x 16 cells."""
     dem = load_jacksboro_dem()
@@ -222,23 +271,23 @@ def dem_window_scenario(test_blocks):
     low, span = X.min(axis=0), np.ptp(X, axis=0)
     holes = [(low[0] + 0.4 * span[0], low[1] + 0.35 * span[1], 16 * cell)]
     return run_scenario(
-        "jacksboro DEM window (87 x 61 cells, half kept)", X, y, holes, test_blocks
+        "jacksboro DEM window (87 x 61 cells, half kept)", X, y, holes, settings
     )
 
 
-def terrain_scenario(test_blocks):
+def terrain_scenario(settings):
     X, y = make_terrain(20_000, extent=1000.0, noise=1.0, random_state=SEED)
     holes = [(150.0, 600.0, 80.0), (500.0, 250.0, 160.0)]
-    return run_scenario("synthetic terrain (1000 m)", X, y, holes, test_blocks)
+    return run_scenario("synthetic terrain (1000 m)", X, y, holes, settings)
 
 
-def planet_scenario(path, test_blocks):
+def planet_scenario(path, settings):
     planet = load_xyz(path)
     X, y = planet.data, planet.target
     low, span = X.min(axis=0), np.ptp(X, axis=0)
     side = 0.1 * float(span.max())
     holes = [(low[0] + 0.45 * span[0], low[1] + 0.45 * span[1], side)]
-    return run_scenario("planet", X, y, holes, test_blocks)
+    return run_scenario("planet", X, y, holes, settings)
 
 
 def main():
@@ -251,12 +300,18 @@ def main():
         default="interior",
         help="BlockKFold's test_blocks for the spatial searches",
     )
+    parser.add_argument(
+        "--two-scale-weights",
+        choices=["normal", "uniform", "student_t"],
+        default="normal",
+        help="weight_distribution of the two-scale search",
+    )
     args = parser.parse_args()
     scenarios = {
         "window": dem_window_scenario,
         "dem": dem_scenario,
         "terrain": terrain_scenario,
-        "planet": lambda test_blocks: planet_scenario(args.planet, test_blocks),
+        "planet": lambda settings: planet_scenario(args.planet, settings),
     }
     for name, scenario in scenarios.items():
         if args.only not in (None, name):
@@ -265,7 +320,7 @@ def main():
             if not Path(args.planet).is_file():
                 print(f"\nplanet data not found at {args.planet}: skipped")
                 continue
-        verdict(scenario(args.test_blocks))
+        verdict(scenario(args))
 
 
 if __name__ == "__main__":

@@ -17,7 +17,7 @@ from sklearn.model_selection import (
     ShuffleSplit,
 )
 
-from rmr_sklearn import RMRegressor, RMRegressorCV
+from rmr_sklearn import BlockKFold, RMRegressor, RMRegressorCV
 from rmr_sklearn import _mapping as mapping_module
 from rmr_sklearn.datasets import load_jacksboro_dem
 
@@ -462,8 +462,6 @@ def test_bad_multi_scale_grids_are_named(params, match):
 
 
 def _block_folds():
-    from rmr_sklearn import BlockKFold
-
     return BlockKFold(shape=6, random_state=0, test_blocks="interior")
 
 
@@ -493,6 +491,7 @@ def test_gap_tolerance_chooses_best_on_blocks_among_good_at_gaps(grid, mapped_ro
     # choice; and the refit is that candidate's RMRegressor on all rows.
     strict = RMRegressorCV(**params, cv=_block_folds(), gap_tolerance=0.0).fit(X, y)
     assert strict.best_params_ == random.best_params_
+    assert strict.best_index_ != plain.best_index_  # the tolerance moved it
     fresh = RMRegressor(**strict.best_params_, random_state=0).fit(X, y)
     assert_allclose(strict.predict(X), fresh.predict(X), rtol=1e-8)
 

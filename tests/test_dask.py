@@ -10,7 +10,7 @@ distributed = pytest.importorskip("distributed")
 from joblib import parallel_config  # noqa: E402
 from sklearn.model_selection import ShuffleSplit  # noqa: E402
 
-from rmr_sklearn import BaggedRMR, RMRegressor, RMRegressorCV  # noqa: E402
+from rmr_sklearn import BaggedRMR, BlockKFold, RMRegressor, RMRegressorCV  # noqa: E402
 
 MEMBER_PARAMS = {"n_components": 60, "weight_scale": 1.5, "alpha": 1e-2}
 
@@ -253,8 +253,6 @@ def test_processes_cluster(data):
 
 
 def test_rmregressorcv_block_folds_with_gap_tolerance_on_dask_arrays(client, data):
-    from rmr_sklearn import BlockKFold
-
     X, Y, _ = data
     params = {
         "n_components": [20, 60],

@@ -16,11 +16,10 @@ from sklearn.utils.parallel import Parallel, delayed
 from sklearn.utils.validation import check_is_fitted
 
 from rmr_sklearn._base import (
+    DelegatesToFitted,
     RMRBase,
     engine_parameters,
-    penalty_for,
     penalty_weights_of,
-    set_fitted,
     sufficient_stats,
 )
 from rmr_sklearn._compat import (
@@ -33,24 +32,22 @@ from rmr_sklearn._compat import (
 )
 from rmr_sklearn._mapping import MAPPING_DEFAULTS, feature_map_of
 from rmr_sklearn._parallel import single_threaded_blas, thread_count
-from rmr_sklearn._regressor import RMRegressor, keeps_stats
-from rmr_sklearn._sgd import sgd_coef, sgd_fit, sgd_penalty
-from rmr_sklearn._solve import solve_ridge
-from rmr_sklearn._stats import block_rows
+from rmr_sklearn._regressor import RMRegressor, average_of, keeps_stats
+from rmr_sklearn._sgd import check_sgd_input
 
 __all__ = ["BaggedRMR"]
 
 _MAX_SEED = np.iinfo(np.int32).max
-
-# A member that solves its own normal equations needs as many rows as
-# RMRegressor.fit accepts.
-_MIN_ROWS_PER_SOLVE = 2
 
 _AVERAGE_HAS_NO_STATS = (
     "is the average of BaggedRMR members' coefficients, which no statistics "
     "solve to. Use BaggedRMR(combine='pooled', ...), whose model partial_fit "
     "continues exactly"
 )
+
+# A member that solves its own normal equations needs as many rows as
+# RMRegressor.fit accepts.
+_MIN_ROWS_PER_SOLVE = 2
 
 
 def split_rows(n_samples, n_subsets, seed):
@@ -61,46 +58,11 @@ def split_rows(n_samples, n_subsets, seed):
     return [np.sort(part) for part in np.array_split(order, n_subsets)]
 
 
-def fit_member(
-    feature_map,
-    X,
-    Y,
-    sample_weight,
-    *,
-    combine,
-    settings,
-    references,
-    seed,
-    n_jobs,
-    limit_blas,
-):
-    """One member's work on its own rows, with the shared mapping.
-
-    Returns, for ``combine="pooled"``, the rows' sufficient statistics; for
-    ``"average"``, the member's own ``(coef, intercept, n_iter)``. ``settings``
-    are the member estimator's parameters; ``limit_blas`` runs BLAS on one
-    thread inside the member.
-    """
+def member_stats(feature_map, X, Y, sample_weight, references, engine, limit_blas):
+    """A pooled member's work: the sufficient statistics of its rows under
+    the shared mapping, with the shared references (so that they add)."""
     y_offset, s_offset = references
     with single_threaded_blas() if limit_blas else nullcontext():
-        if combine == "average" and settings["solver"] == "sgd":
-            batch_size = settings["batch_size"] or block_rows(
-                feature_map.n_components, X.dtype.itemsize
-            )
-            settings = {
-                **settings,
-                "alpha": sgd_penalty(settings["alpha"], sample_weight.sum()),
-            }
-            state = sgd_fit(
-                feature_map,
-                X,
-                Y,
-                sample_weight,
-                np.random.RandomState(seed),
-                settings,
-                batch_size,
-            )
-            return (*sgd_coef(state), state.n_iter, settings["alpha"])
         (stats,) = sufficient_stats(
             feature_map,
             X,
@@ -108,45 +70,24 @@ def fit_member(
             sample_weight,
             y_offset=y_offset,
             s_offset=s_offset,
-            algorithm=settings["algorithm"],
-            batch_size=settings["batch_size"],
-            n_jobs=n_jobs,
+            **engine,
         )
-        if combine == "pooled":
-            return stats
-        return _solve_member(
-            feature_map, stats, settings, rows=(X, Y, sample_weight), seed=seed
-        )
+    return stats
 
 
-def _solve_member(feature_map, stats, settings, *, rows, seed):
-    """A member's ``(coef, intercept, n_iter, alpha)`` from its statistics
-    (an "auto" penalty chosen on its own rows, or from its statistics when
-    ``rows`` is None)."""
-    penalty_weights = penalty_weights_of(settings)
-    alpha = penalty_for(
-        settings["alpha"],
-        feature_map,
-        stats,
-        settings["fit_intercept"],
-        rows=rows,
-        seed=seed,
-        penalty_weights=penalty_weights,
-    )
-    return (*_solve(stats, settings, alpha, penalty_weights), 1, alpha)
+def fit_member(member, mapping, rows, domain, limit_blas):
+    """An averaged member: ``member`` (an unfitted RMRegressor) fitted on its
+    rows ``(X, y, sample_weight)`` and the shared mapping, without keeping
+    its statistics."""
+    X, y, sample_weight = rows
+    with single_threaded_blas() if limit_blas else nullcontext():
+        member.fit_mapped(mapping, X=X, y=y, sample_weight=sample_weight, domain=domain)
+    return member.compact()
 
 
-def _solve(stats, settings, alpha, penalty_weights):
-    return solve_ridge(
-        stats,
-        alpha,
-        solver=settings["solver"],
-        fit_intercept=settings["fit_intercept"],
-        penalty_weights=penalty_weights,
-    )
-
-
-class BaggedRMR(RMRBase, MetaEstimatorMixin, RegressorMixin, BaseEstimator):
+class BaggedRMR(
+    DelegatesToFitted, RMRBase, MetaEstimatorMixin, RegressorMixin, BaseEstimator
+):
     """Parallel Random Mapping Regression: split the rows, fit members, combine.
 
     The training rows are split at random into ``n_estimators`` disjoint,
@@ -360,45 +301,67 @@ class BaggedRMR(RMRBase, MetaEstimatorMixin, RegressorMixin, BaseEstimator):
         n_parallel = thread_count(self.n_jobs, self.n_estimators)
         return n_parallel, max(1, effective_n_jobs(self.n_jobs) // n_parallel)
 
-    def _run_members(self, feature_map, data, subsets, seeds, settings, references):
-        n_parallel, engine_threads = self._thread_budget()
+    def _members(self, estimator, seeds, engine_threads):
+        """Unfitted members: the estimator with its own seed and threads."""
+        return [
+            clone(estimator).set_params(random_state=int(seed), n_jobs=engine_threads)
+            for seed in seeds
+        ]
+
+    def _in_parallel(self, function, arguments):
+        """``function(*args, limit_blas)`` for each ``args`` of ``arguments``,
+        on the members' threads: with several at once, BLAS is limited to one
+        thread in each."""
+        n_parallel, _ = self._thread_budget()
+        limit_blas = n_parallel > 1
         # The limit around the loop covers members on threads of this process;
         # the one inside each member covers process and dask workers.
-        limit_blas = n_parallel > 1
         with single_threaded_blas() if limit_blas else nullcontext():
             return Parallel(n_jobs=n_parallel, prefer="threads", verbose=self.verbose)(
-                delayed(fit_member)(
-                    feature_map,
-                    data.X[rows],
-                    data.Y[rows],
-                    data.sample_weight[rows],
-                    combine=self.combine,
-                    settings=settings,
-                    references=references,
-                    seed=int(seed),
-                    n_jobs=engine_threads,
-                    limit_blas=limit_blas,
-                )
-                for rows, seed in zip(subsets, seeds, strict=True)
+                delayed(function)(*args, limit_blas) for args in arguments
             )
 
-    def _dask_members(self, mapping, data, subsets, seeds, settings, references):
-        """The members' results for a dask X: their statistics are summed over
-        their rows in every chunk, in one pass."""
-        if self.combine == "pooled":
-            # The pooled sum does not depend on the split: sum all rows at once.
-            return self._stats(mapping, data, *references)
+    def _pooled_stats(self, estimator, mapping, data, subsets):
+        """The statistics of all rows, as the members' sums under one mapping
+        and one reference (for dask, one pass over the chunks)."""
+        references = self._references(data, mapping)
+        if data.is_dask:
+            (total,) = self._stats(mapping, data, *references)
+            return total
+        engine = {**engine_parameters(estimator), "n_jobs": self._thread_budget()[1]}
+        feature_map = feature_map_of(mapping)
+        parts = self._in_parallel(
+            member_stats,
+            ((feature_map, *data.rows(rows), references, engine) for rows in subsets),
+        )
+        total = parts[0]
+        for part in parts[1:]:
+            total.iadd(part)
+        return total
+
+    def _averaged_members(self, estimator, mapping, data, subsets, seeds, domain):
+        """The members, each fitted on its own subset through RMRegressor's
+        hook (for dask, from one labelled pass)."""
+        members = self._members(estimator, seeds, self._thread_budget()[1])
+        if not data.is_dask:
+            return self._in_parallel(
+                fit_member,
+                (
+                    (member, mapping, _member_rows(data, rows), domain)
+                    for member, rows in zip(members, subsets, strict=True)
+                ),
+            )
         labels = np.empty(data.n_samples, dtype=np.intp)
         for member, rows in enumerate(subsets):
             labels[rows] = member
-        member_stats = self._stats(
-            mapping, data, *references, labels, n_groups=len(subsets)
-        )
-        self._check_member_weights([stats.sum_w for stats in member_stats])
-        featurize = feature_map_of(mapping)
+        references = self._references(data, mapping)
+        stats = self._stats(mapping, data, *references, labels, n_groups=len(subsets))
+        self._check_member_weights([part.sum_w for part in stats])
         return [
-            _solve_member(featurize, stats, settings, rows=None, seed=seed)
-            for stats, seed in zip(member_stats, seeds, strict=True)
+            member.fit_mapped(
+                mapping, part, domain=domain, single_target=data.single_target
+            ).compact()
+            for member, part in zip(members, stats, strict=True)
         ]
 
     # -- public API ---------------------------------------------------------
@@ -431,12 +394,7 @@ class BaggedRMR(RMRBase, MetaEstimatorMixin, RegressorMixin, BaseEstimator):
         keep_stats = keeps_stats(estimator)
         settings = estimator.get_params()
         penalty_weights_of(settings)  # its errors before anything is fitted
-        if settings["solver"] == "sgd" and hasattr(X, "__dask_graph__"):
-            raise ValueError(
-                "solver='sgd' makes sequential passes over the rows and does not "
-                "support dask arrays. Use a closed-form solver (e.g. solver='auto'), "
-                "or pass X as a numpy array."
-            )
+        check_sgd_input(settings["solver"], X)
         params = self._fit_mapping_parameters()
         rng = check_random_state(self.random_state)
         data = self._validate_training(X, y, sample_weight, reset=True)
@@ -455,108 +413,56 @@ class BaggedRMR(RMRBase, MetaEstimatorMixin, RegressorMixin, BaseEstimator):
             search=settings["solver"] != "sgd",
         )
         mapping = self._mapping_for(data, params, weight_scale=weight_scale)
-        references = self._references(data, mapping)
-        if data.is_dask:
-            results = self._dask_members(
-                mapping, data, subsets, member_seeds, settings, references
+        for name in ("estimators_coef_", "estimators_intercept_", "estimators_alpha_"):
+            self.__dict__.pop(name, None)
+        if self.combine == "pooled":
+            total = self._pooled_stats(estimator, mapping, data, subsets)
+            rows = {}
+            if not data.is_dask:  # for an "auto" alpha by K-fold on few rows
+                X, y, sample_weight = _member_rows(data, None)
+                rows = {"X": X, "y": y, "sample_weight": sample_weight}
+            combined = clone(estimator).set_params(random_state=params["random_state"])
+            combined.fit_mapped(
+                mapping,
+                total,
+                domain=self._domain_for(data),
+                single_target=data.single_target,
+                **rows,
             )
         else:
-            results = self._run_members(
-                feature_map_of(mapping),
-                data,
-                subsets,
-                member_seeds,
-                settings,
-                references,
+            members = self._averaged_members(
+                estimator, mapping, data, subsets, member_seeds, self._domain_for(data)
             )
-        self._store(estimator, params, mapping, results, data)
-        if keep_stats is False:
-            self.compact()
+            combined = average_of(members, _AVERAGE_HAS_NO_STATS).set_params(
+                random_state=params["random_state"], n_jobs=estimator.n_jobs
+            )
+            self.estimators_coef_ = np.stack([member.coef_ for member in members])
+            self.estimators_intercept_ = np.array(
+                [member.intercept_ for member in members]
+            )
+            self.estimators_alpha_ = np.array([member.alpha_ for member in members])
+        self.estimator_ = combined.compact() if keep_stats is False else combined
         self._split_seed, self._n_samples_fit = split_seed, data.n_samples
         self._n_estimators_fit = self.n_estimators
         return self
 
-    def _store(self, estimator, params, mapping, results, data):
-        """Combine the members' results into the fitted model, on this
-        estimator and on ``estimator_``."""
-        for name in ("estimators_coef_", "estimators_intercept_", "estimators_alpha_"):
-            self.__dict__.pop(name, None)
-        settings = estimator.get_params()
-        if self.combine == "pooled":
-            # The members' stats are one fit's stats, split by rows.
-            total = results[0]
-            for stats in results[1:]:
-                total.iadd(stats)
-            penalty_weights = penalty_weights_of(settings)
-            alpha = self._alpha_for(
-                settings["alpha"],
-                mapping,
-                data,
-                total,
-                settings["fit_intercept"],
-                params["random_state"],
-                penalty_weights,
-            )
-            coef, intercept = _solve(total, settings, alpha, penalty_weights)
-            kept = {"stats": total, "penalty_weights": penalty_weights}
-            n_iter, members = 1, {}
-        else:
-            coefs, intercepts, n_iters, alphas = zip(*results, strict=True)
-            coefs = np.stack(coefs)  # (n_estimators, M, T)
-            intercepts = np.stack(intercepts)
-            coef, intercept = coefs.mean(axis=0), intercepts.mean(axis=0)
-            kept = {"no_stats_reason": _AVERAGE_HAS_NO_STATS}
-            n_iter = max(n_iters)
-            # The members' penalties differ; the average model's is their
-            # geometric mean (for the record: no statistics solve to it).
-            alpha = float(np.exp(np.mean(np.log(alphas))))
-            single = data.single_target
-            members = {
-                "estimators_coef_": coefs[:, :, 0]
-                if single
-                else coefs.transpose(0, 2, 1),
-                "estimators_intercept_": intercepts[:, 0] if single else intercepts,
-                "estimators_alpha_": np.array(alphas),
-            }
-        kept.update(
-            alpha_=alpha,
-            weight_scale_=mapping.weight_scale_,
-            fit_intercept=settings["fit_intercept"],
-            domain=self._domain_for(data),
-        )
-        combined = clone(estimator).set_params(random_state=params["random_state"])
-        set_fitted(
-            self,
-            mapping,
-            coef,
-            intercept,
-            data.single_target,
-            n_iter=n_iter,
-            **kept,
-            **members,
-        )
-        self.estimator_ = set_fitted(
-            combined,
-            mapping,
-            coef,
-            intercept,
-            data.single_target,
-            n_iter=n_iter,
-            like=self,
-            **kept,
-        )
+    # -- delegation to estimator_ (DelegatesToFitted) ------------------------
 
-    def compact(self):
-        """Drop what only continuing the fit needs, here and in ``estimator_``.
+    _fitted_estimator_name = "estimator_"
 
-        Returns
-        -------
-        self : object
-            The same estimator, compact.
-        """
-        super().compact()
-        self.estimator_.compact()
-        return self
+    def _no_fitted_estimator(self):
+        return "This BaggedRMR has no combined model; fit it again."
+
+    @property
+    def alpha_(self):
+        """The combined model's penalty (for averaged members, their common
+        penalty or the geometric mean of theirs)."""
+        return self._fitted_estimator().alpha_
+
+    @property
+    def weight_scale_(self):
+        """The weight scale of the shared mapping."""
+        return self._fitted_estimator().weight_scale_
 
     @property
     def estimators_samples_(self):
@@ -582,3 +488,10 @@ class BaggedRMR(RMRBase, MetaEstimatorMixin, RegressorMixin, BaseEstimator):
         tags = super().__sklearn_tags__()
         tags.target_tags.multi_output = True
         return tags
+
+
+def _member_rows(data, rows):
+    """``(X, y, sample_weight)`` of the training rows ``rows`` (all for None),
+    y shaped as it was given."""
+    X, Y, sample_weight = data.rows(slice(None) if rows is None else rows)
+    return X, Y[:, 0] if data.single_target else Y, sample_weight

@@ -1,13 +1,15 @@
-"""The estimators' shared base: the mapping, input validation, the one entry
-point to the statistics backends, and the fitted model.
+"""The estimators' shared base: input validation, the mapping, the one entry
+point to the statistics backends, and the hooks of the estimators.
 
-:class:`RMRegressor`, :class:`RMRegressorCV` and :class:`BaggedRMR` all derive
-from :class:`RMRBase`. Each says where its mapping parameters come from
+:class:`RMRegressor`, :class:`RMRegressorCV` and :class:`BaggedRMR` derive
+from :class:`RMRBase`, as scikit-learn's ridge estimators derive from
+``_BaseRidge``. Each says where its mapping parameters come from
 (``_mapping_parameters``) and how the engine runs (``_engine_parameters``);
-the base does the rest the same way for all three: validate numpy or dask
-input, build the mapping, sum statistics on threads or dask workers, store and
-use the fitted model. Functions that work on other objects than ``self`` (a
-member's statistics, a refitted best model) are module-level here.
+the base validates numpy or dask input, builds the mapping and sums the
+statistics the same way for all. A fitted model is one
+:class:`~rmr_sklearn._model.FittedModel`, owned by an :class:`RMRegressor`;
+the meta-estimators own fitted RMRegressors and delegate to them
+(:class:`DelegatesToFitted`).
 """
 
 import functools
@@ -16,6 +18,7 @@ from dataclasses import dataclass
 from numbers import Integral
 
 import numpy as np
+from sklearn.exceptions import NotFittedError
 from sklearn.utils import check_random_state
 from sklearn.utils.validation import (
     check_array,
@@ -30,13 +33,10 @@ from rmr_sklearn._compat import (
     StrOptions,
     check_sample_weight,
 )
-from rmr_sklearn._domain import Coverage, bounding_box, merge_boxes, outside_share
+from rmr_sklearn._domain import Domain, bounding_box, merge_boxes
 from rmr_sklearn._fourier import (
     choose_backend,
-    choose_predict_backend,
     fourier_applies,
-    fourier_grid,
-    fourier_predict,
     fourier_stats,
     modeled_speedup,
 )
@@ -50,9 +50,9 @@ from rmr_sklearn._mapping import (
     scale_from_variance,
     weighted_mean_and_scale,
 )
-from rmr_sklearn._parallel import current_progress, map_in_threads, thread_count
-from rmr_sklearn._solve import RidgePosterior
-from rmr_sklearn._stats import accumulate_group_stats, accumulate_stats, block_rows
+from rmr_sklearn._model import grid_axis, grid_points
+from rmr_sklearn._parallel import current_progress, thread_count
+from rmr_sklearn._stats import accumulate_group_stats, accumulate_stats
 from rmr_sklearn._tune import (
     KFOLD_MAX_ROWS,
     choose_alpha,
@@ -63,7 +63,9 @@ from rmr_sklearn._tune import (
 )
 
 __all__ = [
+    "DelegatesToFitted",
     "ENGINE_PARAMETER_CONSTRAINTS",
+    "PredictsRows",
     "RMRBase",
     "TrainingData",
     "block_penalty_weights",
@@ -72,7 +74,6 @@ __all__ = [
     "mapping_seed",
     "penalty_for",
     "penalty_weights_of",
-    "set_fitted",
     "sufficient_stats",
     "validate_chunk",
 ]
@@ -92,12 +93,6 @@ ENGINE_PARAMETER_CONSTRAINTS = {
     "n_jobs": [Integral, None],
 }
 _MAX_SEED = np.iinfo(np.int32).max
-
-_COMPACTED = (
-    "was made compact: compact() dropped the statistics that partial_fit and "
-    "predict(return_std=True) need; refit it, and call compact() only on the "
-    "model you save"
-)
 
 
 def mapping_seed(random_state):
@@ -123,17 +118,6 @@ def default_mapping_parameters(estimator):
     params = {name: getattr(estimator, name) for name in MAPPING_DEFAULTS}
     params["random_state"] = estimator.random_state
     return params
-
-
-def _grid_axis(axis, name):
-    """A grid's axis as a 1-d float64 array of finite coordinates."""
-    axis = np.asarray(axis, dtype=np.float64).ravel()
-    if axis.size == 0 or not np.isfinite(axis).all():
-        raise ValueError(
-            f"{name} must hold at least one finite coordinate, and only finite "
-            f"ones; got {axis.size} values."
-        )
-    return axis
 
 
 def _finish_rows(X, y, sample_weight, *, allow_all_zero=False):
@@ -357,85 +341,6 @@ def penalty_weights_of(settings):
     return block_penalty_weights(settings["n_components"], settings["block_penalty"])
 
 
-def set_fitted(
-    estimator,
-    mapping,
-    coef,
-    intercept,
-    single_target,
-    *,
-    fit_intercept,
-    domain,
-    n_iter=1,
-    penalty_weights=None,
-    stats=None,
-    no_stats_reason=None,
-    sgd_state=None,
-    like=None,
-    **attributes,
-):
-    """Store a fitted model on ``estimator``: the one place fitted state is set.
-
-    Parameters
-    ----------
-    estimator : RMRBase
-    mapping : RandomMappingFeatures
-    coef : ndarray of shape (M, T)
-    intercept : ndarray of shape (T,)
-    single_target : bool
-        Whether y was 1-d: ``coef_`` is then (M,) and ``intercept_`` a float.
-    fit_intercept : bool
-        Whether the model has an intercept (for its standard deviations).
-    domain : (ndarray, Coverage or None)
-        The training data's bounding box (``domain_``) and, for 2-d inputs,
-        its coverage raster.
-    n_iter : int, default=1
-    penalty_weights : ndarray of shape (M,), default=None
-        Per-feature weights of the penalty ``alpha_`` (for its standard
-        deviations); None for a scalar penalty.
-    stats : SufficientStats, default=None
-        The statistics the model solves, kept as ``stats_`` (None drops them).
-    no_stats_reason : str, default=None
-        Without statistics, why: partial_fit quotes it.
-    sgd_state : SGDState, default=None
-        What continues an SGD fit.
-    like : estimator, default=None
-        An estimator validated on the same X, whose ``n_features_in_`` and
-        ``feature_names_in_`` the model takes (for inner models such as
-        ``best_estimator_``).
-    **attributes
-        Further fitted attributes (``alpha_``, ...), set as given.
-    """
-    for name in ("stats_", "_sgd_state", "_no_stats_reason"):
-        estimator.__dict__.pop(name, None)
-    estimator._fitted_penalty_weights = penalty_weights
-    if like is not None:
-        estimator.n_features_in_ = like.n_features_in_
-        estimator.__dict__.pop("feature_names_in_", None)
-        if hasattr(like, "feature_names_in_"):
-            estimator.feature_names_in_ = like.feature_names_in_
-    coef = np.asarray(coef, dtype=np.float64)
-    intercept = np.asarray(intercept, dtype=np.float64)
-    if single_target:
-        estimator.coef_, estimator.intercept_ = coef[:, 0].copy(), float(intercept[0])
-    else:
-        estimator.coef_, estimator.intercept_ = coef.T.copy(), intercept.copy()
-    estimator.mapping_ = mapping
-    estimator.n_iter_ = n_iter
-    estimator.domain_, estimator._coverage = domain
-    estimator._single_target = single_target
-    estimator._fit_intercept = fit_intercept
-    if stats is not None:
-        estimator.stats_ = stats
-    elif no_stats_reason is not None:
-        estimator._no_stats_reason = no_stats_reason
-    if sgd_state is not None:
-        estimator._sgd_state = sgd_state
-    for name, value in attributes.items():
-        setattr(estimator, name, value)
-    return estimator
-
-
 class RMRBase:
     """What RMRegressor, RMRegressorCV and BaggedRMR share.
 
@@ -502,7 +407,7 @@ class RMRBase:
 
     def _domain_for(self, data, *, previous=None):
         """The training domain to keep: ``data``'s bounding box and, for 2-d
-        inputs, its coverage raster; merged with ``previous`` (the model's
+        inputs, its coverage raster; extended from ``previous`` (the model's
         own, when partial_fit adds a batch)."""
         if data.box is None:
             # A later dask batch: its values were checked when it was summed.
@@ -511,33 +416,22 @@ class RMRBase:
             data.box = bounding_box(
                 np.array(dask.compute(data.X.min(axis=0), data.X.max(axis=0))).T
             )
-        box = data.box if previous is None else merge_boxes(previous[0], data.box)
+        if not data.is_dask:
+            if previous is None:
+                return Domain.of_points(data.X, data.box)
+            return previous.extended(data.X, data.box)
+        box = data.box if previous is None else merge_boxes(previous.box, data.box)
         if data.X.shape[1] != 2:
-            return box, None
-        if data.is_dask:
-            from rmr_sklearn._dask import dask_coverage
+            return Domain(box)
+        from rmr_sklearn._dask import dask_coverage
 
-            coverage = dask_coverage(data.X, box)
-            if previous is not None:
-                coverage = coverage.merged(previous[1].centres(), box)
-            return box, coverage
-        if previous is None:
-            return box, Coverage.of_points(data.X, box)
-        return box, previous[1].merged(data.X, box)
+        coverage = dask_coverage(data.X, box)
+        if previous is not None:
+            coverage = coverage.merged(previous.coverage.centres(), box)
+        return Domain(box, coverage)
 
     def _chunk_validator(self):
         return functools.partial(validate_chunk, type(self).__name__)
-
-    def _validate_rows(self, X):
-        """Rows to predict at: numpy validated here, dask checked per chunk."""
-        check_is_fitted(self)
-        if hasattr(X, "__dask_graph__"):
-            from rmr_sklearn._dask import as_row_chunked
-
-            X = validate_data(self, X, skip_check_array=True, reset=False)
-            (X, _, _) = as_row_chunked(X)
-            return X if X.dtype in (np.float32, np.float64) else X.astype(np.float64)
-        return validate_data(self, X, reset=False, **_PREDICT_CHECKS)
 
     # -- the mapping and the statistics -------------------------------------
 
@@ -631,26 +525,6 @@ class RMRBase:
         return best * share ** (-1.0 / n_features)
 
     @staticmethod
-    def _alpha_for(
-        alpha, mapping, data, stats, fit_intercept, seed, penalty_weights=None
-    ):
-        """The penalty to solve ``stats`` with (see :func:`penalty_for`);
-        cross-validated on ``data``'s rows when they are few, by GCV on the
-        statistics when ``data`` is None or large."""
-        rows = None
-        if alpha == "auto" and data is not None and data.n_samples <= KFOLD_MAX_ROWS:
-            rows = data.rows(slice(None))
-        return penalty_for(
-            alpha,
-            feature_map_of(mapping),
-            stats,
-            fit_intercept,
-            rows=rows,
-            seed=seed,
-            penalty_weights=penalty_weights,
-        )
-
-    @staticmethod
     def _references(data, mapping):
         """``(y_offset, s_offset)`` for the statistics of a new model: the
         targets' mean, and for features that are not bounded (linear, or a
@@ -702,29 +576,30 @@ class RMRBase:
             progress(data.n_samples)
         return stats
 
-    # -- the fitted model ---------------------------------------------------
 
-    def compact(self):
-        """Drop what only continuing the fit needs, leaving a small model.
+class PredictsRows:
+    """``predict`` and ``predict_grid`` of an estimator that predicts from its
+    own fitted model(s): validation of numpy and dask rows, the warning
+    outside the training domain, grid masks and output shapes are done here.
 
-        A fitted model keeps its M x M sufficient statistics (``stats_``), so
-        that ``partial_fit`` continues it exactly and ``predict`` can give a
-        standard deviation; for saving, ``compact()`` drops them (and SGD's
-        state), leaving the mapping, its standardisation and the coefficients
-        (as scikit-learn's ``sparsify()`` shrinks a linear model).
+    Subclasses define ``_row_predictors(return_std)``, which returns
+    functions of validated numpy rows giving the predictions (and the
+    standard deviations, or None) as (n, T) arrays; ``_grid_values(xs, ys,
+    return_std)``, which returns the (T, n_y, n_x) grids; ``_target_shape()``,
+    ``(single_target, n_targets)``; and ``_training_domain()``, a
+    :class:`~rmr_sklearn._domain.Domain`.
+    """
 
-        Returns
-        -------
-        self : object
-            The same estimator, compact.
-        """
+    def _validate_rows(self, X):
+        """Rows to predict at: numpy validated here, dask checked per chunk."""
         check_is_fitted(self)
-        for name in ("stats_", "_sgd_state"):
-            self.__dict__.pop(name, None)
-        self._no_stats_reason = _COMPACTED
-        return self
+        if hasattr(X, "__dask_graph__"):
+            from rmr_sklearn._dask import as_row_chunked
 
-    # -- prediction ---------------------------------------------------------
+            X = validate_data(self, X, skip_check_array=True, reset=False)
+            (X, _, _) = as_row_chunked(X)
+            return X if X.dtype in (np.float32, np.float64) else X.astype(np.float64)
+        return validate_data(self, X, reset=False, **_PREDICT_CHECKS)
 
     def predict(self, X, return_std=False):
         """Predict with the fitted model.
@@ -752,35 +627,34 @@ class RMRBase:
             Standard deviations, with ``return_std=True``.
         """
         X = self._validate_rows(X)
-        posterior = self._posterior() if return_std else None
+        single_target, n_targets = self._target_shape()
+        predict_mean, predict_std = self._row_predictors(return_std)
+        self._warn_if_outside_domain(X)
         if hasattr(X, "__dask_graph__"):
             from rmr_sklearn._dask import dask_predict
 
-            def validated(chunk):
-                return check_array(
-                    chunk, estimator=type(self).__name__, **_PREDICT_CHECKS
+            def on_chunks(predict_rows):
+                def predict_chunk(chunk):
+                    chunk = check_array(
+                        chunk, estimator=type(self).__name__, **_PREDICT_CHECKS
+                    )
+                    values = predict_rows(chunk)
+                    return values[:, 0] if single_target else values
+
+                return dask_predict(
+                    predict_chunk, X, None if single_target else n_targets
                 )
 
-            n_targets = None if self._single_target else np.shape(self.coef_)[0]
-            mean = dask_predict(
-                lambda chunk: self._predict_validated(validated(chunk), 1),
-                X,
-                n_targets,
-            )
-            if not return_std:
-                return mean
-            std = dask_predict(
-                lambda chunk: self._std_validated(validated(chunk), posterior, 1),
-                X,
-                n_targets,
-            )
-            return mean, std
-        self._warn_if_outside_domain(X)
-        n_jobs = self._engine_parameters()["n_jobs"]
-        mean = self._predict_validated(X, n_jobs)
-        if not return_std:
-            return mean
-        return mean, self._std_validated(X, posterior, n_jobs)
+            results = [on_chunks(predict_mean)]
+            if return_std:
+                results.append(on_chunks(predict_std))
+        else:
+            results = [predict_mean(X)]
+            if return_std:
+                results.append(predict_std(X))
+            if single_target:
+                results = [values[:, 0] for values in results]
+        return tuple(results) if return_std else results[0]
 
     def predict_grid(self, xs, ys, *, return_std=False, mask_distance=None):
         """Predict on the grid of points ``(xs[j], ys[i])``: a raster.
@@ -821,120 +695,138 @@ class RMRBase:
                 f"predict_grid needs a model of 2 input columns (x, y); this one "
                 f"has {self.n_features_in_}. Use predict on the grid's points."
             )
-        xs, ys = (_grid_axis(axis, name) for axis, name in ((xs, "xs"), (ys, "ys")))
-        points = np.column_stack([np.tile(xs, ys.size), np.repeat(ys, xs.size)])
-        posterior = self._posterior() if return_std else None
+        xs, ys = grid_axis(xs, "xs"), grid_axis(ys, "ys")
+        single_target, _ = self._target_shape()
         masked = None
         if mask_distance is not None:
             if not mask_distance > 0:
                 raise ValueError(
                     f"mask_distance must be a positive distance; got {mask_distance}."
                 )
-            masked = self._coverage.distance(points) > mask_distance
+            distance = self._training_domain().distance(grid_points(xs, ys))
+            masked = (distance > mask_distance).reshape(ys.size, xs.size)
         else:
-            self._warn_if_outside_domain(points)
-        feature_map = feature_map_of(self.mapping_)
-        n_jobs = self._engine_parameters()["n_jobs"]
-        if fourier_applies(feature_map):
-            coef = np.atleast_2d(self.coef_).T
-            grid = fourier_grid(
-                feature_map, coef, np.atleast_1d(self.intercept_), xs, ys
-            )
-        else:
-            grid = self._as_grid(self._predict_validated(points, n_jobs), ys, xs)
-        results = [grid]
-        if return_std:
-            results.append(
-                self._as_grid(self._std_validated(points, posterior, n_jobs), ys, xs)
-            )
+            self._warn_if_outside_domain(grid_points(xs, ys))
+        results = [
+            grid for grid in self._grid_values(xs, ys, return_std) if grid is not None
+        ]
         for result in results:
             if masked is not None:
-                result[:, masked.reshape(ys.size, xs.size)] = np.nan
-        results = [result[0] if self._single_target else result for result in results]
+                result[:, masked] = np.nan
+        results = [result[0] if single_target else result for result in results]
         return tuple(results) if return_std else results[0]
 
-    def _as_grid(self, values, ys, xs):
-        """Predictions at the grid's points (x fastest) as (T, n_y, n_x)."""
-        values = values.reshape(values.shape[0], -1)
-        return np.moveaxis(values.reshape(ys.size, xs.size, -1), -1, 0)
-
-    def _posterior(self):
-        """The model's :class:`~rmr_sklearn._solve.RidgePosterior`, or an
-        error saying why it has none."""
-        if not hasattr(self, "stats_"):
-            raise ValueError(
-                f"This {type(self).__name__} {self._no_stats_reason}; "
-                "predict(return_std=True) needs the statistics the model was "
-                "solved from."
-            )
-        return RidgePosterior(
-            self.stats_,
-            np.atleast_2d(self.coef_).T,
-            np.atleast_1d(self.intercept_),
-            self.alpha_,
-            self._fit_intercept,
-            getattr(self, "_fitted_penalty_weights", None),
-        )
-
-    def _std_validated(self, X, posterior, n_jobs):
-        """Predictive standard deviations at validated numpy rows."""
-        feature_map = feature_map_of(self.mapping_)
-
-        def std_block(block):
-            return np.sqrt(posterior.variance(feature_map(block))).astype(X.dtype)
-
-        std = self._predict_blocks(std_block, X, n_jobs)
-        return std[:, 0] if self._single_target else std
-
     def _warn_if_outside_domain(self, X):
-        far = outside_share(X, self.domain_)
+        far = self._training_domain().n_outside(X)
         if far:
             warnings.warn(
                 f"{far} of the {X.shape[0]} points to predict at lie outside the "
-                "training domain (domain_, widened by 5% of its width): a random "
-                "mapping model does not extrapolate, and its predictions there "
-                "follow no data and can be orders of magnitude off the training "
-                "targets. Restrict the query to domain_, mask grids "
-                "(predict_grid(..., mask_distance=...)), or check "
-                "predict(..., return_std=True).",
+                "training domain (domain_, widened by 5% of its width), where a "
+                "random mapping model follows no data; restrict the query to "
+                "domain_, or mask it (mask_distance).",
                 UserWarning,
                 stacklevel=3,
             )
 
-    def _predict_validated(self, X, n_jobs):
-        """Predictions at validated numpy rows, by the backend the estimator's
-        ``algorithm`` and the rows call for; shaped as the targets were."""
-        feature_map = feature_map_of(self.mapping_)
-        coef = np.atleast_2d(self.coef_).T  # (M, T)
-        intercept = np.atleast_1d(self.intercept_)
-        n_threads = thread_count(n_jobs, X.shape[0])
-        algorithm = self._engine_parameters()["algorithm"]
-        if algorithm == "auto":
-            algorithm = choose_predict_backend(
-                feature_map, X, n_targets=coef.shape[1], n_threads=n_threads
-            )
-        if algorithm == "nufft" and fourier_applies(feature_map):
-            prediction = fourier_predict(
-                feature_map, coef, intercept, X, n_threads=n_threads
-            ).astype(X.dtype, copy=False)
-        else:
-            coef, intercept = coef.astype(X.dtype), intercept.astype(X.dtype)
 
-            def predict_block(block):
-                return feature_map(block) @ coef + intercept
+class DelegatesToFitted:
+    """The prediction API of a meta-estimator that owns a fitted
+    :class:`RMRegressor` and delegates to it, as
+    :class:`~sklearn.model_selection.GridSearchCV` delegates to its
+    ``best_estimator_``.
 
-            prediction = self._predict_blocks(predict_block, X, n_jobs)
-        return prediction[:, 0] if self._single_target else prediction
+    Subclasses define ``_fitted_estimator_name`` (the attribute holding the
+    fitted RMRegressor) and ``_no_fitted_estimator()``, the message when a
+    fitted meta-estimator has none (e.g. ``refit=False``).
+    """
 
-    def _predict_blocks(self, predict_block, X, n_jobs):
-        """``predict_block`` over row blocks of X on threads, in row order
-        (bounded memory for predictions of many points)."""
-        rows = self._engine_parameters()["batch_size"] or block_rows(
-            self.mapping_.weights_.shape[0], X.dtype.itemsize
+    def _fitted_estimator(self):
+        """The fitted RMRegressor, or a NotFittedError saying why there is
+        none."""
+        check_is_fitted(self)
+        estimator = self.__dict__.get(self._fitted_estimator_name)
+        if estimator is None:
+            raise NotFittedError(self._no_fitted_estimator())
+        return estimator
+
+    @property
+    def mapping_(self):
+        """The fitted model's mapping (:class:`RandomMappingFeatures`)."""
+        return self._fitted_estimator().mapping_
+
+    @property
+    def coef_(self):
+        """The fitted model's coefficients."""
+        return self._fitted_estimator().coef_
+
+    @property
+    def intercept_(self):
+        """The fitted model's intercept."""
+        return self._fitted_estimator().intercept_
+
+    @property
+    def n_iter_(self):
+        """The fitted model's passes over the data."""
+        return self._fitted_estimator().n_iter_
+
+    @property
+    def domain_(self):
+        """The training data's bounding box, shape (n_features, 2)."""
+        return self._fitted_estimator().domain_
+
+    @property
+    def stats_(self):
+        """The statistics the fitted model solves, until :meth:`compact`."""
+        return self._fitted_estimator().stats_
+
+    def predict(self, X, return_std=False):
+        """Predict with the fitted model (see :meth:`RMRegressor.predict`).
+
+        Parameters
+        ----------
+        X : array-like or dask array of shape (n_samples, n_features)
+            Coordinates to predict at.
+        return_std : bool, default=False
+            Also return the predictive standard deviation.
+
+        Returns
+        -------
+        y_pred : ndarray of shape (n_samples,) or (n_samples, n_targets)
+            Predictions, in X's precision (float32 or float64).
+        y_std : ndarray of the same shape
+            Predictive standard deviations; only with ``return_std=True``.
+        """
+        return self._fitted_estimator().predict(X, return_std=return_std)
+
+    def predict_grid(self, xs, ys, *, return_std=False, mask_distance=None):
+        """Predict on a grid (see :meth:`RMRegressor.predict_grid`).
+
+        Parameters
+        ----------
+        xs, ys : array-like of shape (n_x,) and (n_y,)
+            The grid's coordinates.
+        return_std : bool, default=False
+            Also return the predictive standard deviations.
+        mask_distance : float, default=None
+            Give NaN where the nearest training point is farther than this.
+
+        Returns
+        -------
+        grid : ndarray of shape (n_y, n_x), or (n_targets, n_y, n_x)
+        grid_std : ndarray of the same shape
+            Only with ``return_std=True``.
+        """
+        return self._fitted_estimator().predict_grid(
+            xs, ys, return_std=return_std, mask_distance=mask_distance
         )
-        starts = range(0, X.shape[0], rows)
-        n_threads = thread_count(n_jobs, len(starts))
-        parts = map_in_threads(
-            lambda start: predict_block(X[start : start + rows]), starts, n_threads
-        )
-        return np.concatenate(parts) if len(parts) > 1 else parts[0]
+
+    def compact(self):
+        """Drop what only continuing the fit needs, from the fitted model.
+
+        Returns
+        -------
+        self : object
+            The same estimator, compact.
+        """
+        self._fitted_estimator().compact()
+        return self

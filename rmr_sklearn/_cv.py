@@ -3,21 +3,20 @@ pass over the data per weight scale."""
 
 import functools
 import warnings
+from dataclasses import dataclass, field
 from numbers import Integral, Real
 
 import numpy as np
 from scipy.linalg import LinAlgWarning
 from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin
-from sklearn.exceptions import NotFittedError
 from sklearn.model_selection import KFold, check_cv
-from sklearn.utils.validation import check_is_fitted
 
 from rmr_sklearn._base import (
     ENGINE_PARAMETER_CONSTRAINTS,
+    DelegatesToFitted,
     RMRBase,
     block_penalty_weights,
     engine_parameters,
-    set_fitted,
 )
 from rmr_sklearn._compat import Interval, StrOptions, fit_context
 from rmr_sklearn._mapping import (
@@ -38,7 +37,6 @@ from rmr_sklearn._selection import (
     score_splits,
     search_results,
 )
-from rmr_sklearn._solve import solve_ridge
 from rmr_sklearn._stats import check_gram_fits_memory
 from rmr_sklearn._tune import rule_scale
 
@@ -98,7 +96,9 @@ def _grid(values, name, *, integer, positive):
     return [int(v) if integer else float(v) for v in values]
 
 
-class RMRegressorCV(RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
+class RMRegressorCV(
+    DelegatesToFitted, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator
+):
     """Random Mapping Regression with a K-fold search over n_components, alpha
     and weight_scale, at about the cost of one fit per weight scale.
 
@@ -599,6 +599,20 @@ class RMRegressorCV(RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
             Fitted estimator.
         """
         data = self._validate_training(X, y, sample_weight, reset=True)
+        plan = self._plan(data, groups)
+        scores = self._score_scales(data, plan)
+        self._choose(plan, scores)
+        self.__dict__.pop("best_estimator_", None)
+        if self.refit:
+            positions = [at for _, at in grid_positions(plan.grid)]
+            total = scores.totals[positions[self.best_index_][0]]
+            self.best_estimator_ = self._refit(data, plan.params, total)
+        return self
+
+    def _plan(self, data, groups):
+        """What the search does: the grid and its distinct values, the
+        mapping's seed, the splits and their fold labels, the gap folds, and
+        the memory it needs (refused up front when it would not fit)."""
         grid = self._grids(data)
         # A multi-scale grid has one block structure and its block penalties.
         structure = grid["n_components"][0] if "block_penalty" in grid else None
@@ -608,7 +622,6 @@ class RMRegressorCV(RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
             list(dict.fromkeys(grid["alpha"])),
             [block_penalty_weights(structure, b) for b in block_penalties],
         )
-        top = distinct[0][-1]
         # One mapping seed for every weight scale, fold and the refit; the
         # default folds are shuffled with it.
         params = self._fit_mapping_parameters()
@@ -637,98 +650,84 @@ class RMRegressorCV(RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
                     "Use gap_tolerance=None with them."
                 )
             gap_labels = _gap_labels(data.n_samples, params["random_state"])
-        n_threads = thread_count(self.n_jobs, len(splits))
-        # Per pass: the folds (or a split and the total), or with gap folds
-        # their cells and the gap folds; the totals a refit may need (every
-        # scale's when the choice waits for all gap scores); and per scoring
-        # thread a split's training statistics and solve.
-        if gap_labels is None:
-            per_pass = len(splits) + 1 if labels is not None else 2
-        else:
-            n_gap = int(gap_labels.max()) + 1
-            per_pass = (len(splits) + 2) * n_gap
-        kept = len(grid["weight_scale"]) if tolerance is not None else 1
-        held = per_pass + kept + 3 * n_threads
-        try:
-            check_gram_fits_memory(top, n_matrices=held)
-        except MemoryError as exc:
-            raise MemoryError(
-                f"{exc} RMRegressorCV holds one such matrix per fold "
-                + ("and gap fold pair " if gap_labels is not None else "")
-                + "besides those of the fit: fewer folds"
-                + (" or gap_tolerance=None" if gap_labels is not None else "")
-                + " also help."
-            ) from exc
+        plan = _SearchPlan(
+            grid,
+            structure,
+            distinct,
+            params,
+            splits,
+            labels,
+            gap_labels,
+            tolerance,
+            thread_count(self.n_jobs, len(splits)),
+        )
+        _check_search_memory(plan)
+        return plan
 
+    def _score_scales(self, data, plan):
+        """One pass over the data per weight scale: every candidate's scores
+        on the splits (and the gap folds), and the statistics of all rows
+        that the refit may need."""
         score = functools.partial(
             score_splits,
-            grid=distinct,
+            grid=plan.distinct,
             fit_intercept=self.fit_intercept,
-            n_threads=n_threads,
+            n_threads=plan.n_threads,
         )
-        test_scores, train_scores, gap_scores, singular = [], [], [], []
-        totals = {}  # weight scale position -> statistics of all rows, for the refit
+        scores = _ScaleScores()
         best = None  # (score, -position) of the best candidate so far
-        for i_scale, weight_scale in enumerate(grid["weight_scale"]):
+        for i_scale, weight_scale in enumerate(plan.grid["weight_scale"]):
             mapping = self._mapping_for(
-                data, params, n_components=structure or top, weight_scale=weight_scale
+                data,
+                plan.params,
+                n_components=plan.structure or plan.distinct[0][-1],
+                weight_scale=weight_scale,
             )
             total, split_stats, gap_stats = self._split_stats(
-                mapping, data, splits, labels, gap_labels
+                mapping, data, plan.splits, plan.labels, plan.gap_labels
             )
-            scores, train, systems = score(
+            test, train, singular = score(
                 split_stats,
                 scoring=self.scoring,
                 return_train=self.return_train_score,
             )
-            test_scores.append(scores)
-            train_scores.append(train)
-            singular += systems
+            scores.test.append(test)
+            scores.train.append(train)
+            scores.singular += singular
             if gap_stats is not None:
-                gap, _, systems = score(
+                gap, _, singular = score(
                     gap_stats, scoring="neg_mean_squared_error", return_train=False
                 )
-                gap_scores.append(gap)
-                singular += systems
+                scores.gap.append(gap)
+                scores.singular += singular
             if self.refit and gap_stats is not None:
-                totals[i_scale] = total  # the choice waits for every scale
+                scores.totals[i_scale] = total  # the choice waits for every scale
             elif self.refit:
-                candidate = _best_of_scale(scores, grid, i_scale)
+                candidate = _best_of_scale(test, plan.grid, i_scale)
                 if best is None or candidate > best:
-                    best, totals = candidate, {i_scale: total}
+                    best, scores.totals = candidate, {i_scale: total}
             del total, split_stats, gap_stats
+        if scores.singular:
+            _warn_singular(plan, scores.singular)
+        return scores
 
-        if singular:
-            n_solved = len(splits) + (n_gap if gap_labels is not None else 0)
-            n_systems = (
-                n_solved
-                * len(grid["weight_scale"])
-                * np.prod([len(values) for values in distinct])
-            )
-            warnings.warn(
-                f"{len(singular)} of the {n_systems} ridge systems of the search "
-                "(split x weight_scale x n_components x alpha x block_penalty) are "
-                "singular or not "
-                "positive definite to working precision, e.g. n_components="
-                f"{singular[0][0]}, alpha={singular[0][1]}; they use the "
-                "minimum-norm solution (solver='pinv'), as RMRegressor would. "
-                "Increase the smallest alpha to avoid this.",
-                LinAlgWarning,
-                stacklevel=2,
-            )
+    def _choose(self, plan, scores):
+        """``cv_results_`` and the choice: the best candidate on the splits,
+        among those within the gap tolerance when there is one."""
+        grid = plan.grid
         self.cv_results_ = search_results(
             grid,
-            np.stack(test_scores, axis=1),
-            np.stack(train_scores, axis=1) if self.return_train_score else None,
+            np.stack(scores.test, axis=1),
+            np.stack(scores.train, axis=1) if self.return_train_score else None,
         )
         gaps = None
-        if gap_scores:
-            gaps = gap_rmse(grid, np.stack(gap_scores, axis=1))
+        if scores.gap:
+            gaps = gap_rmse(grid, np.stack(scores.gap, axis=1))
             self.cv_results_["mean_gap_rmse"] = gaps
-        self.n_splits_ = len(splits)
-        self.gap_tolerance_ = tolerance
+        self.n_splits_ = len(plan.splits)
+        self.gap_tolerance_ = plan.tolerance
         self.best_index_ = best_candidate(
-            self.cv_results_["mean_test_score"], gaps, tolerance
+            self.cv_results_["mean_test_score"], gaps, plan.tolerance
         )
         self.best_params_ = self.cv_results_["params"][self.best_index_]
         self.best_score_ = float(self.cv_results_["mean_test_score"][self.best_index_])
@@ -737,15 +736,9 @@ class RMRegressorCV(RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
         self.weight_scale_ = self.best_params_["weight_scale"]
         self.block_penalty_ = self.best_params_.get("block_penalty")
 
-        for name in ("best_estimator_", "mapping_", "coef_", "intercept_"):
-            self.__dict__.pop(name, None)
-        if self.refit:
-            positions = [at for _, at in grid_positions(grid)]
-            self._refit(data, params, totals[positions[self.best_index_][0]])
-        return self
-
     def _refit(self, data, params, total):
-        """The best candidate on all rows, solved from the summed statistics."""
+        """The best candidate on all rows, solved from the summed statistics
+        through RMRegressor's hook (no further pass over the data)."""
         best_params = {
             **params,
             "n_components": self.n_components_,
@@ -754,74 +747,31 @@ class RMRegressorCV(RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
         # Nested draws: this mapping is the first n_components_ rows of the
         # one the search used.
         mapping = self._mapping_for(data, best_params)
-        stats = total.leading(mapping.weights_.shape[0]).copy()
-        penalty = {"alpha": self.alpha_, "block_penalty": self.block_penalty_}
-        penalty_weights = block_penalty_weights(self.n_components_, self.block_penalty_)
-        coef, intercept = solve_ridge(
-            stats,
-            self.alpha_,
-            fit_intercept=self.fit_intercept,
-            penalty_weights=penalty_weights,
-        )
-        fitted = {
-            "fit_intercept": self.fit_intercept,
-            "domain": self._domain_for(data),
-            "penalty_weights": penalty_weights,
-            "stats": stats,
-            "alpha_": self.alpha_,
-            "weight_scale_": self.weight_scale_,
-        }
-        set_fitted(self, mapping, coef, intercept, data.single_target, **fitted)
         best = RMRegressor(
             **best_params,
-            **penalty,
+            alpha=self.alpha_,
+            block_penalty=self.block_penalty_,
             fit_intercept=self.fit_intercept,
             **engine_parameters(self),
         )
-        self.best_estimator_ = set_fitted(
-            best, mapping, coef, intercept, data.single_target, like=self, **fitted
+        return best.fit_mapped(
+            mapping,
+            total.leading(mapping.weights_.shape[0]).copy(),
+            domain=self._domain_for(data),
+            single_target=data.single_target,
         )
 
-    def compact(self):
-        """Drop what only continuing the fit needs, here and in
-        ``best_estimator_``.
+    # -- delegation to best_estimator_ (DelegatesToFitted) -------------------
 
-        Returns
-        -------
-        self : object
-            The same estimator, compact.
-        """
-        super().compact()
-        self.best_estimator_.compact()
-        return self
+    _fitted_estimator_name = "best_estimator_"
 
-    def predict(self, X, return_std=False):
-        """Predict with the refitted best model.
-
-        Parameters
-        ----------
-        X : array-like or dask array of shape (n_samples, n_features)
-            Coordinates to predict at.
-        return_std : bool, default=False
-            Also return the predictive standard deviation (see
-            :meth:`RMRegressor.predict`).
-
-        Returns
-        -------
-        y_pred : ndarray of shape (n_samples,) or (n_samples, n_targets)
-            Predictions, in X's precision (float32 or float64).
-        y_std : ndarray of the same shape
-            Predictive standard deviations; only with ``return_std=True``.
-        """
-        check_is_fitted(self)
-        if not hasattr(self, "best_estimator_"):
-            raise NotFittedError(
-                "This RMRegressorCV was fitted with refit=False, so it has only "
-                "the search results (cv_results_, best_params_) and no model to "
-                "predict with; fit it with refit=True, or fit "
-                "RMRegressor(**best_params_)."
-            )
-        return super().predict(X, return_std=return_std)
+    def _no_fitted_estimator(self):
+        return (
+            "This RMRegressorCV was fitted with refit=False, so it has only "
+            "the search results (cv_results_, best_params_) and no model to "
+            "predict with; fit it with refit=True, or fit "
+            "RMRegressor(**best_params_)."
+        )
 
 
 def _gap_labels(n_samples, seed):
@@ -849,4 +799,80 @@ def _best_of_scale(scores, grid, i_scale):
         (mean[at[1:]], -position)
         for position, (_, at) in enumerate(grid_positions(grid))
         if at[0] == i_scale
+    )
+
+
+@dataclass
+class _SearchPlan:
+    """What one RMRegressorCV fit searches, and how (see ``_plan``)."""
+
+    grid: dict
+    structure: tuple | None
+    distinct: tuple
+    params: dict
+    splits: list
+    labels: np.ndarray | None
+    gap_labels: np.ndarray | None
+    tolerance: float | None
+    n_threads: int
+
+    @property
+    def n_gap_folds(self):
+        return 0 if self.gap_labels is None else int(self.gap_labels.max()) + 1
+
+
+@dataclass
+class _ScaleScores:
+    """The scores of every weight scale's pass, as they come."""
+
+    test: list = field(default_factory=list)
+    train: list = field(default_factory=list)
+    gap: list = field(default_factory=list)
+    singular: list = field(default_factory=list)
+    # Weight scale position -> statistics of all rows, for the refit.
+    totals: dict = field(default_factory=dict)
+
+
+def _check_search_memory(plan):
+    """Refuse, before the first pass, a search whose M x M matrices would not
+    fit: per pass the folds (or a split and the total), or with gap folds
+    their cells and the gap folds; the totals a refit may need (every scale's
+    when the choice waits for all gap scores); and per scoring thread a
+    split's training statistics and solve."""
+    if plan.gap_labels is None:
+        per_pass = len(plan.splits) + 1 if plan.labels is not None else 2
+    else:
+        per_pass = (len(plan.splits) + 2) * plan.n_gap_folds
+    kept = len(plan.grid["weight_scale"]) if plan.tolerance is not None else 1
+    held = per_pass + kept + 3 * plan.n_threads
+    gaps = plan.gap_labels is not None
+    try:
+        check_gram_fits_memory(plan.distinct[0][-1], n_matrices=held)
+    except MemoryError as exc:
+        raise MemoryError(
+            f"{exc} RMRegressorCV holds one such matrix per fold "
+            + ("and gap fold pair " if gaps else "")
+            + "besides those of the fit: fewer folds"
+            + (" or gap_tolerance=None" if gaps else "")
+            + " also help."
+        ) from exc
+
+
+def _warn_singular(plan, singular):
+    """One warning for all the singular systems of the search."""
+    n_solved = len(plan.splits) + plan.n_gap_folds
+    n_systems = (
+        n_solved
+        * len(plan.grid["weight_scale"])
+        * np.prod([len(values) for values in plan.distinct])
+    )
+    warnings.warn(
+        f"{len(singular)} of the {n_systems} ridge systems of the search "
+        "(split x weight_scale x n_components x alpha x block_penalty) are "
+        "singular or not positive definite to working precision, e.g. "
+        f"n_components={singular[0][0]}, alpha={singular[0][1]}; they use the "
+        "minimum-norm solution (solver='pinv'), as RMRegressor would. "
+        "Increase the smallest alpha to avoid this.",
+        LinAlgWarning,
+        stacklevel=4,
     )

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["Coverage", "bounding_box", "outside_share"]
+__all__ = ["Coverage", "Domain", "bounding_box", "merge_boxes", "outside_share"]
 
 # Cells along the longer side of the coverage raster: 256 x 256 bits pack into
 # 8 KiB, which a compact model can afford (its own arrays are a few times M).
@@ -100,3 +100,46 @@ class Coverage:
         within half a cell's diagonal of the distance to the nearest training
         point."""
         return cKDTree(self.centres()).query(points, k=1)[0]
+
+
+@dataclass(frozen=True)
+class Domain:
+    """The training domain a fitted model keeps: the bounding box of its
+    training rows (``domain_``) and, for 2-d inputs, their coverage raster.
+
+    Attributes
+    ----------
+    box : ndarray of shape (n_features, 2)
+        ``(min, max)`` of each column.
+    coverage : Coverage or None
+        The occupied cells, for 2-d inputs; None otherwise.
+    """
+
+    box: np.ndarray
+    coverage: Coverage | None = None
+
+    @classmethod
+    def of_points(cls, X, box=None):
+        """The domain of the rows X (numpy), of bounding box ``box`` when
+        known already."""
+        box = bounding_box(X) if box is None else box
+        coverage = Coverage.of_points(X, box) if X.shape[1] == 2 else None
+        return cls(box, coverage)
+
+    def extended(self, X, box=None):
+        """The domain of this one's rows and the numpy rows X (of bounding
+        box ``box`` when known already)."""
+        box = merge_boxes(self.box, bounding_box(X) if box is None else box)
+        if self.coverage is None:
+            return Domain(box)
+        return Domain(box, self.coverage.merged(X, box))
+
+    def n_outside(self, X):
+        """How many rows of X lie far outside the box (see
+        :func:`outside_share`)."""
+        return outside_share(X, self.box)
+
+    def distance(self, points):
+        """Distance from 2-d points to the nearest training point, within
+        half a coverage cell's diagonal."""
+        return self.coverage.distance(points)

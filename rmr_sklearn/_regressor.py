@@ -4,16 +4,19 @@ import warnings
 from numbers import Integral, Real
 
 import numpy as np
-from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin
+from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin, clone
 from sklearn.utils import check_random_state
+from sklearn.utils.validation import check_is_fitted
 
 from rmr_sklearn._base import (
     ENGINE_PARAMETER_CONSTRAINTS,
+    PredictsRows,
     RMRBase,
     default_mapping_parameters,
     engine_parameters,
+    mapping_seed,
+    penalty_for,
     penalty_weights_of,
-    set_fitted,
 )
 from rmr_sklearn._compat import Hidden, Interval, StrOptions, fit_context
 from rmr_sklearn._mapping import (
@@ -21,18 +24,25 @@ from rmr_sklearn._mapping import (
     MAPPING_PARAMETER_CONSTRAINTS,
     feature_map_of,
 )
+from rmr_sklearn._model import (
+    FittedModel,
+    as_grid,
+    grid_points,
+    solved_model,
+)
 from rmr_sklearn._sgd import (
-    SGD_PARAMETERS,
+    check_sgd_input,
     sgd_coef,
     sgd_epoch,
     sgd_fit,
-    sgd_penalty,
+    sgd_settings,
     sgd_start,
 )
-from rmr_sklearn._solve import CLOSED_FORM_SOLVERS, solve_ridge
+from rmr_sklearn._solve import CLOSED_FORM_SOLVERS
 from rmr_sklearn._stats import block_rows
+from rmr_sklearn._tune import KFOLD_MAX_ROWS
 
-__all__ = ["RMRegressor", "keeps_stats"]
+__all__ = ["RMRegressor", "average_of", "keeps_stats"]
 
 # A partial_fit batch is "far outside" the standardisation learned from the
 # first batch when more than this share of its rows lie more than this many of
@@ -96,7 +106,9 @@ _SGD_HAS_NO_STATS = (
 )
 
 
-class RMRegressor(RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
+class RMRegressor(
+    PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator
+):
     """Random Mapping Regression: ridge regression on ``s = g(W x + b)``.
 
     The inputs are mapped by a :class:`RandomMappingFeatures` mapping and a
@@ -254,9 +266,19 @@ class RMRegressor(RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
     dropped. float32 X is mapped in float32 (several times faster) with the
     sums still in float64.
 
-    With ``standardize=False`` the mapping does not depend on the data, so
-    ``partial_fit`` over batches gives the same coefficients as one ``fit``;
-    with ``standardize=True`` the standardisation is that of the first batch.
+    ``partial_fit`` over batches gives the coefficients of one ``fit`` on
+    all of them (to rounding) exactly when the mapping does not depend on the
+    first batch and the penalty is chosen alike: ``standardize=False`` (or
+    ``input_bounds``), a numeric ``weight_scale`` (an "auto" one is chosen on
+    the first batch), and a numeric ``alpha`` or an "auto" one on more than
+    1000 rows in all (``partial_fit`` chooses it by GCV on the running
+    statistics, which ``fit`` uses above 1000 rows; up to 1000, ``fit``
+    cross-validates on the rows). With ``standardize=True`` the
+    standardisation is that of the first batch.
+
+    :meth:`fit_mapped` fits the model on a mapping and statistics made
+    elsewhere: the hook through which :class:`RMRegressorCV` and
+    :class:`BaggedRMR` make the RMRegressor they own.
 
     References
     ----------
@@ -360,87 +382,196 @@ class RMRegressor(RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
         naming what does not fit it (raised before anything fitted changes)."""
         return penalty_weights_of(self.get_params(deep=False))
 
-    def _sgd_settings(self, total_weight):
-        """The SGD driver's settings, the penalty on the summed errors of rows
-        of ``total_weight`` (all the rows seen, once the batch is added)."""
-        settings = {name: getattr(self, name) for name in SGD_PARAMETERS}
-        settings["alpha"] = sgd_penalty(self.alpha, total_weight)
-        return settings
+    # -- the fitted model -----------------------------------------------------
 
-    def _sgd_batch_size(self, mapping, X):
-        return self.batch_size or block_rows(
-            mapping.weights_.shape[0], X.dtype.itemsize
+    def __sklearn_is_fitted__(self):
+        return "_fitted" in self.__dict__
+
+    def _model(self):
+        check_is_fitted(self)
+        return self._fitted
+
+    @property
+    def mapping_(self):
+        """The fitted mapping (:class:`RandomMappingFeatures`)."""
+        return self._model().mapping
+
+    @property
+    def coef_(self):
+        """Coefficients in the mapped space, (n_components,) or
+        (n_targets, n_components)."""
+        coef = self._model().coef
+        return coef[:, 0] if self._fitted.single_target else coef.T
+
+    @property
+    def intercept_(self):
+        """Intercept, a float or (n_targets,)."""
+        intercept = self._model().intercept
+        return float(intercept[0]) if self._fitted.single_target else intercept
+
+    @property
+    def alpha_(self):
+        """The penalty used (``alpha``, or the one "auto" chose)."""
+        return self._model().alpha
+
+    @property
+    def weight_scale_(self):
+        """The weight scale used (one per block of a multi-scale mapping)."""
+        return self._model().mapping.weight_scale_
+
+    @property
+    def n_iter_(self):
+        """Passes over the data."""
+        return self._model().n_iter
+
+    @property
+    def domain_(self):
+        """The training data's bounding box, shape (n_features, 2)."""
+        return self._model().domain.box
+
+    @property
+    def stats_(self):
+        """The statistics the coefficients solve (until :meth:`compact`)."""
+        stats = self._model().stats
+        if stats is None:
+            raise AttributeError(
+                f"This RMRegressor has no stats_: it {self._fitted.no_stats_reason}."
+            )
+        return stats
+
+    def _set_model(self, model):
+        self._fitted = model
+        return self
+
+    def compact(self):
+        """Drop what only continuing the fit needs, leaving a small model.
+
+        A fitted model keeps its M x M sufficient statistics (``stats_``), so
+        that ``partial_fit`` continues it exactly and ``predict`` can give a
+        standard deviation; for saving, ``compact()`` drops them (and SGD's
+        state), leaving the mapping, its standardisation and the coefficients
+        (as scikit-learn's ``sparsify()`` shrinks a linear model).
+
+        Returns
+        -------
+        self : object
+            The same estimator, compact.
+        """
+        return self._set_model(self._model().compact())
+
+    # -- what prediction needs (PredictsRows) --------------------------------
+
+    def _target_shape(self):
+        return self._fitted.single_target, self._fitted.n_targets
+
+    def _training_domain(self):
+        return self._fitted.domain
+
+    def _row_predictors(self, return_std):
+        model, engine = self._fitted, self._engine_parameters()
+        posterior = model.posterior(type(self).__name__) if return_std else None
+
+        def predict_mean(X):
+            return model.predict(X, **engine)
+
+        def predict_std(X):
+            return model.std(
+                X, posterior, batch_size=engine["batch_size"], n_jobs=engine["n_jobs"]
+            )
+
+        return predict_mean, predict_std if return_std else None
+
+    def _grid_values(self, xs, ys, return_std):
+        model, engine = self._fitted, self._engine_parameters()
+        posterior = model.posterior(type(self).__name__) if return_std else None
+        grid = model.grid(xs, ys, **engine)
+        if not return_std:
+            return grid, None
+        std = model.std(
+            grid_points(xs, ys),
+            posterior,
+            batch_size=engine["batch_size"],
+            n_jobs=engine["n_jobs"],
         )
+        return grid, as_grid(std, xs, ys)
 
-    def _solve_and_store(
-        self, mapping, data, stats, weight_scale, seed, *, rows, domain
-    ):
-        """Choose the penalty (cross-validating on ``data``'s rows when
-        ``rows`` and they are few), solve the statistics and keep the model."""
+    # -- fitting ------------------------------------------------------------
+
+    def _solved(self, mapping, stats, single_target, domain, *, rows=None, seed=0):
+        """The closed-form model of ``stats``: the penalty chosen (for "auto",
+        by K-fold cross-validation on ``rows``, ``(X, Y, sample_weight)`` of
+        the rows summed, when given and few; else by GCV on the statistics),
+        then solved. The one solve of every fit, partial_fit and hook."""
         penalty_weights = self._penalty_weights()
-        alpha = self._alpha_for(
+        alpha = penalty_for(
             self.alpha,
-            mapping,
-            data if rows else None,
+            feature_map_of(mapping),
             stats,
             self.fit_intercept,
-            seed,
-            penalty_weights,
+            rows=rows,
+            seed=seed,
+            penalty_weights=penalty_weights,
         )
-        coef, intercept = solve_ridge(
+        return solved_model(
+            mapping,
             stats,
             alpha,
             solver=self.solver,
             fit_intercept=self.fit_intercept,
-            penalty_weights=penalty_weights,
-        )
-        return set_fitted(
-            self,
-            mapping,
-            coef,
-            intercept,
-            data.single_target,
-            fit_intercept=self.fit_intercept,
+            single_target=single_target,
             domain=domain,
             penalty_weights=penalty_weights,
-            stats=stats,
-            alpha_=alpha,
-            weight_scale_=weight_scale,
         )
 
-    def _sgd_steps_and_store(self, mapping, data, state, settings, rng, epochs, domain):
-        """SGD epochs over ``data`` (a whole fit, or one batch) and the model."""
+    def _sgd_model(self, mapping, data, state, domain, rng):
+        """SGD over ``data``: a whole fit (``state`` None), or one epoch over
+        a batch that continues ``state``."""
+        seen = 0.0 if state is None else state.weight_seen
+        settings = sgd_settings(
+            self.get_params(deep=False), seen + data.sample_weight.sum()
+        )
         featurize = feature_map_of(mapping)
-        batch_size = self._sgd_batch_size(mapping, data.X)
-        if epochs is None:
-            state = sgd_fit(
-                featurize, data.X, data.Y, data.sample_weight, rng, settings, batch_size
-            )
+        batch_size = self.batch_size or block_rows(
+            mapping.weights_.shape[0], data.X.dtype.itemsize
+        )
+        arrays = (data.X, data.Y, data.sample_weight)
+        if state is None:
+            state = sgd_fit(featurize, *arrays, rng, settings, batch_size)
         else:
-            sgd_epoch(
-                state,
-                featurize,
-                data.X,
-                data.Y,
-                data.sample_weight,
-                rng,
-                settings,
-                batch_size,
-            )
+            sgd_epoch(state, featurize, *arrays, rng, settings, batch_size)
         coef, intercept = sgd_coef(state)
-        return set_fitted(
-            self,
+        return FittedModel(
             mapping,
             coef,
             intercept,
+            settings["alpha"],
             data.single_target,
-            fit_intercept=self.fit_intercept,
-            domain=domain,
-            n_iter=state.n_iter,
+            self.fit_intercept,
+            "sgd",
+            domain,
             sgd_state=state,
             no_stats_reason=_SGD_HAS_NO_STATS,
-            alpha_=settings["alpha"],
-            weight_scale_=mapping.weight_scale_,
+            n_iter=state.n_iter,
+        )
+
+    def _fit_on(self, mapping, data, domain, *, stats=None, seed=0):
+        """The model of ``data`` on a fitted ``mapping``: SGD epochs, or the
+        solve of ``stats`` (summed here from ``data`` when None); ``domain``
+        None is ``data``'s."""
+        if self.solver == "sgd":
+            if domain is None:
+                domain = self._domain_for(data)
+            rng = check_random_state(self.random_state)
+            return self._sgd_model(mapping, data, None, domain, rng)
+        if stats is None:
+            (stats,) = self._stats(mapping, data, *self._references(data, mapping))
+        rows = None
+        if self.alpha == "auto" and data.n_samples <= KFOLD_MAX_ROWS:
+            rows = data.rows(slice(None))
+        if domain is None:
+            domain = self._domain_for(data)
+        return self._solved(
+            mapping, stats, data.single_target, domain, rows=rows, seed=seed
         )
 
     # -- public API ---------------------------------------------------------
@@ -463,34 +594,85 @@ class RMRegressor(RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
         self : object
             Fitted estimator.
         """
-        self._check_dask_solver(X)
+        check_sgd_input(self.solver, X)
         self._penalty_weights()
         keep_stats = keeps_stats(self)
         data = self._validate_training(X, y, sample_weight, reset=True)
         params = self._fit_mapping_parameters()
-        sgd = self.solver == "sgd"
         weight_scale = self._weight_scale_for(
-            data, params, self.fit_intercept, search=not sgd
+            data, params, self.fit_intercept, search=self.solver != "sgd"
         )
         mapping = self._mapping_for(data, params, weight_scale=weight_scale)
-        if sgd:
-            settings = self._sgd_settings(data.sample_weight.sum())
-            rng = check_random_state(self.random_state)
-            return self._sgd_steps_and_store(
-                mapping, data, None, settings, rng, None, self._domain_for(data)
-            )
-        y_offset, s_offset = self._references(data, mapping)
-        (stats,) = self._stats(mapping, data, y_offset, s_offset)
-        self._solve_and_store(
-            mapping,
-            data,
-            stats,
-            weight_scale,
-            params["random_state"],
-            rows=True,
-            domain=self._domain_for(data),
-        )
-        return self.compact() if keep_stats is False else self
+        model = self._fit_on(mapping, data, None, seed=params["random_state"])
+        return self._set_model(model.compact() if keep_stats is False else model)
+
+    @fit_context(prefer_skip_nested_validation=True)
+    def fit_mapped(
+        self,
+        mapping,
+        stats=None,
+        *,
+        X=None,
+        y=None,
+        sample_weight=None,
+        domain=None,
+        single_target=None,
+    ):
+        """Fit the ridge model on a given, fitted mapping, from statistics
+        summed elsewhere: the hook through which meta-estimators
+        (:class:`RMRegressorCV`, :class:`BaggedRMR`) make the RMRegressor
+        they own.
+
+        The mapping is used as it is (no weight scale is chosen, no
+        standardisation learned); this estimator's other parameters (``alpha``,
+        ``solver``, ``fit_intercept``, ``block_penalty``, the engine's) apply.
+
+        Parameters
+        ----------
+        mapping : RandomMappingFeatures
+            A fitted mapping; it becomes ``mapping_``.
+        stats : SufficientStats, default=None
+            The statistics of the training rows under ``mapping``, e.g. summed
+            by other processes or in one pass for many models. None sums them
+            from X and y. Closed-form solvers only.
+        X, y, sample_weight : array-like, default=None
+            The training rows. With ``stats`` they are optional: when given
+            (and at most 1000 rows), an "auto" alpha is chosen by K-fold
+            cross-validation on them, as ``fit`` does; without, by GCV from
+            the statistics. ``solver="sgd"`` runs its epochs over them.
+        domain : Domain, default=None
+            The training domain to keep; None takes X's. Needed without X.
+        single_target : bool, default=None
+            Whether y is 1-d; needed without y.
+
+        Returns
+        -------
+        self : object
+            Fitted estimator.
+        """
+        check_is_fitted(mapping)
+        if X is None:
+            if stats is None or domain is None or single_target is None:
+                raise ValueError(
+                    "fit_mapped needs the training rows X, y, or their stats with "
+                    "the domain and single_target."
+                )
+            if self.solver == "sgd":
+                raise ValueError("solver='sgd' fits on rows: pass X and y.")
+            self.n_features_in_ = mapping.n_features_in_
+            self.__dict__.pop("feature_names_in_", None)
+            model = self._solved(mapping, stats, single_target, domain)
+        else:
+            check_sgd_input(self.solver, X)
+            self._penalty_weights()
+            data = self._validate_training(X, y, sample_weight, reset=True)
+            seed = mapping_seed(self.random_state)
+            model = self._fit_on(mapping, data, domain, stats=stats, seed=seed)
+        # The columns are the mapping's: a model fitted on rows without names
+        # (a meta-estimator's share of them) takes the names it was fitted on.
+        if hasattr(mapping, "feature_names_in_"):
+            self.feature_names_in_ = mapping.feature_names_in_
+        return self._set_model(model)
 
     @fit_context(prefer_skip_nested_validation=True)
     def partial_fit(self, X, y, sample_weight=None):
@@ -517,80 +699,115 @@ class RMRegressor(RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
         self : object
             Updated estimator.
         """
-        self._check_dask_solver(X)
+        check_sgd_input(self.solver, X)
         self._penalty_weights()
-        first_call = not hasattr(self, "mapping_")
+        first_call = not self.__sklearn_is_fitted__()
         data = self._validate_training(X, y, sample_weight, reset=first_call)
-        if not first_call:
-            self._check_continuation(data)
-        sgd = self.solver == "sgd"
         if first_call:
             params = self._fit_mapping_parameters()
             weight_scale = self._weight_scale_for(
-                data, params, self.fit_intercept, search=not sgd
+                data, params, self.fit_intercept, search=self.solver != "sgd"
             )
             mapping = self._mapping_for(data, params, weight_scale=weight_scale)
-            seed = params["random_state"]
+            previous = None
         else:
-            mapping, seed = self.mapping_, None
+            self._check_continuation(data)
+            mapping, previous = self._fitted.mapping, self._fitted
         if not data.is_dask:
             _warn_if_scaling_does_not_suit(mapping, data.X, first_call)
-        previous = None if first_call else (self.domain_, self._coverage)
-        if sgd:
+        previous_domain = None if first_call else previous.domain
+        if self.solver == "sgd":
             rng = check_random_state(self.random_state)
-            seen = 0.0 if first_call else self._sgd_state.weight_seen
-            settings = self._sgd_settings(seen + data.sample_weight.sum())
-            state = (
-                sgd_start(data.Y, data.sample_weight, rng, settings)
-                if first_call
-                else self._sgd_state
-            )
-            domain = self._domain_for(data, previous=previous)
-            return self._sgd_steps_and_store(
-                mapping, data, state, settings, rng, 1, domain
-            )
+            domain = self._domain_for(data, previous=previous_domain)
+            if first_call:
+                state = sgd_start(
+                    data.Y, data.sample_weight, rng, self.get_params(deep=False)
+                )
+            else:
+                state = previous.sgd_state
+            return self._set_model(self._sgd_model(mapping, data, state, domain, rng))
         if first_call:
-            y_offset, s_offset = self._references(data, mapping)
+            references = self._references(data, mapping)
         else:
-            y_offset, s_offset = self.stats_.y_offset, self.stats_.s_offset
-        (batch,) = self._stats(mapping, data, y_offset, s_offset)
-        stats = batch if first_call else self.stats_ + batch
-        domain = self._domain_for(data, previous=previous)
+            references = (previous.stats.y_offset, previous.stats.s_offset)
+        (batch,) = self._stats(mapping, data, *references)
+        stats = batch if first_call else previous.stats + batch
+        domain = self._domain_for(data, previous=previous_domain)
         # The running statistics have no rows to cross-validate on: GCV.
-        return self._solve_and_store(
-            mapping, data, stats, mapping.weight_scale_, seed, rows=False, domain=domain
-        )
-
-    def _check_dask_solver(self, X):
-        if self.solver == "sgd" and hasattr(X, "__dask_graph__"):
-            raise ValueError(
-                "solver='sgd' makes sequential passes over the rows and does not "
-                "support dask arrays. Use a closed-form solver (e.g. solver='auto'), "
-                "or pass X as a numpy array."
-            )
+        return self._set_model(self._solved(mapping, stats, data.single_target, domain))
 
     def _check_continuation(self, data):
         """Errors for a partial_fit that cannot continue the fitted model."""
-        if self.solver == "sgd":
-            if not hasattr(self, "_sgd_state"):
-                raise ValueError(
-                    "This RMRegressor was fitted with a closed-form solver, which "
-                    "SGD cannot continue; call fit with solver='sgd' first."
-                )
-            n_targets = len(self._sgd_state.models)
-        else:
-            if not hasattr(self, "stats_"):
-                raise ValueError(
-                    f"This RMRegressor {self._no_stats_reason}; partial_fit cannot "
-                    "continue it exactly."
-                )
-            n_targets = self.stats_.n_targets
+        model = self._fitted
+        if self.solver == "sgd" and model.sgd_state is None:
+            reason = (
+                model.no_stats_reason
+                if model.solver == "sgd"
+                else "was fitted with a closed-form solver, which SGD cannot "
+                "continue; call fit with solver='sgd' first"
+            )
+            raise ValueError(f"This RMRegressor {reason}.")
+        if self.solver != "sgd" and model.stats is None:
+            raise ValueError(
+                f"This RMRegressor {model.no_stats_reason}; partial_fit cannot "
+                "continue it exactly."
+            )
         single_target = data.single_target
         n_given = 1 if single_target else data.Y.shape[1]
-        if n_given != n_targets or single_target != self._single_target:
-            fitted = "1-d y" if self._single_target else f"y of {n_targets} columns"
+        if n_given != model.n_targets or single_target != model.single_target:
+            fitted = (
+                "1-d y" if model.single_target else f"y of {model.n_targets} columns"
+            )
             given = "1-d y" if single_target else f"y of {n_given} columns"
             raise ValueError(
                 f"This RMRegressor was fitted with {fitted} but partial_fit got "
                 f"{given}; pass y of the same shape as in the first fit."
             )
+
+
+def average_of(models, no_stats_reason):
+    """A new fitted RMRegressor whose coefficients and intercept are the
+    average of those of fitted RMRegressors ``models`` that share one mapping
+    (the parallel training of Liu et al.). No statistics solve to it; its
+    ``alpha_`` is the models' common penalty, or their geometric mean when
+    they differ.
+
+    Parameters
+    ----------
+    models : sequence of RMRegressor
+        Fitted on the same ``mapping_``, with targets of the same shape.
+    no_stats_reason : str
+        What ``partial_fit`` and ``return_std`` say of it, after "This
+        RMRegressor".
+
+    Returns
+    -------
+    average : RMRegressor
+        With the parameters of ``models[0]``.
+    """
+    fitted = [model._model() for model in models]
+    first = fitted[0]
+    alphas = np.array([model.alpha for model in fitted])
+    alpha = (
+        float(alphas[0])
+        if np.all(alphas == alphas[0])
+        else float(np.exp(np.mean(np.log(alphas))))
+    )
+    average = FittedModel(
+        first.mapping,
+        np.mean([model.coef for model in fitted], axis=0),
+        np.mean([model.intercept for model in fitted], axis=0),
+        alpha,
+        first.single_target,
+        first.fit_intercept,
+        first.solver,
+        first.domain,
+        penalty_weights=first.penalty_weights,
+        no_stats_reason=no_stats_reason,
+        n_iter=max(model.n_iter for model in fitted),
+    )
+    result = clone(models[0])
+    result.n_features_in_ = models[0].n_features_in_
+    if hasattr(models[0], "feature_names_in_"):
+        result.feature_names_in_ = models[0].feature_names_in_
+    return result._set_model(average)

@@ -14,12 +14,14 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.linear_model import SGDRegressor
 
 __all__ = [
-    "sgd_penalty",
     "SGD_PARAMETERS",
     "SGDState",
+    "check_sgd_input",
     "sgd_coef",
     "sgd_epoch",
     "sgd_fit",
+    "sgd_penalty",
+    "sgd_settings",
     "sgd_start",
 ]
 
@@ -53,6 +55,25 @@ def sgd_penalty(alpha, total_weight):
     if alpha != "auto":
         return float(alpha)
     return _AUTO_PENALTY_PER_SAMPLE * float(total_weight)
+
+
+def sgd_settings(params, total_weight):
+    """The driver's settings from an estimator's parameters ``params``, the
+    penalty on the summed errors of rows of ``total_weight`` (all the rows
+    seen, once the batch is added)."""
+    settings = {name: params[name] for name in SGD_PARAMETERS}
+    settings["alpha"] = sgd_penalty(params["alpha"], total_weight)
+    return settings
+
+
+def check_sgd_input(solver, X):
+    """SGD makes sequential passes over numpy rows: refuse a dask X."""
+    if solver == "sgd" and hasattr(X, "__dask_graph__"):
+        raise ValueError(
+            "solver='sgd' makes sequential passes over the rows and does not "
+            "support dask arrays. Use a closed-form solver (e.g. solver='auto'), "
+            "or pass X as a numpy array."
+        )
 
 
 @dataclass

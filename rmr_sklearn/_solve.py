@@ -25,6 +25,7 @@ __all__ = [
     "weighted_system",
     "centered_system",
     "eigh_ridge",
+    "residual_sum_of_squares",
     "ridge_path",
     "solve_ridge",
 ]
@@ -313,6 +314,51 @@ def ridge_path(
         )
 
 
+def residual_sum_of_squares(stats, coef, intercept):
+    """Weighted squared error of linear models on the rows summed in ``stats``.
+
+    For ``y ≈ sᵀ coef + intercept`` on the first ``m = coef.shape[0]``
+    features, with ``s' = s - s_offset`` and
+    ``d = intercept + s_offsetᵀ coef - y_offset``::
+
+        SSE = yy - 2 coefᵀc + coefᵀ G coef - 2 d sum_y + 2 d sum_sᵀcoef + d² sum_w
+
+    Many models are scored at once with one matrix product.
+
+    Parameters
+    ----------
+    stats : SufficientStats
+        Sums over the rows to score, at least m features.
+    coef : ndarray of shape (m, T) or (m, n_models, T)
+        Coefficients; several models (zero-padded to the same m) may be stacked
+        along the middle axis.
+    intercept : ndarray of shape (T,) or (n_models, T)
+
+    Returns
+    -------
+    sse : ndarray of shape (T,) or (n_models, T)
+        Per-target sum of weighted squared residuals (clipped at 0 against
+        rounding).
+    """
+    m = coef.shape[0]
+    offset = (
+        np.asarray(intercept, dtype=np.float64)
+        + np.einsum("i...t,i->...t", coef, stats.s_offset[:m])
+        - stats.y_offset
+    )
+    flat = coef.reshape(m, -1)
+    quadratic = np.einsum("ij,ij->j", flat, stats.gram[:m, :m] @ flat)
+    sse = (
+        stats.yy
+        - 2.0 * np.einsum("i...t,it->...t", coef, stats.cross[:m])
+        + quadratic.reshape(coef.shape[1:])
+        - 2.0 * offset * stats.sum_y
+        + 2.0 * offset * np.einsum("i...t,i->...t", coef, stats.sum_s[:m])
+        + offset**2 * stats.sum_w
+    )
+    return np.maximum(sse, 0.0)
+
+
 class RidgePosterior:
     """The Bayesian reading of a ridge model solved from ``stats``.
 
@@ -338,8 +384,6 @@ class RidgePosterior:
     def __init__(
         self, stats, coef, intercept, alpha, fit_intercept, penalty_weights=None
     ):
-        from rmr_sklearn._selection import residual_sum_of_squares
-
         gram, _, _ = centered_system(stats, fit_intercept)
         penalty = alpha * (1.0 if penalty_weights is None else penalty_weights)
         system = gram + np.diag(np.broadcast_to(penalty, gram.shape[:1]))

@@ -1158,8 +1158,9 @@ def _trusted_model_types():
     """The names, as skops spells them, of rmr_sklearn's types in a model."""
     from rmr_sklearn._bagging import BaggedRMR
     from rmr_sklearn._cv import RMRegressorCV
-    from rmr_sklearn._domain import Coverage
+    from rmr_sklearn._domain import Coverage, Domain
     from rmr_sklearn._mapping import RandomMappingFeatures
+    from rmr_sklearn._model import FittedModel
     from rmr_sklearn._regressor import RMRegressor
     from rmr_sklearn._sgd import SGDState
     from rmr_sklearn._stats import SufficientStats
@@ -1167,6 +1168,8 @@ def _trusted_model_types():
     types = (
         BaggedRMR,
         Coverage,
+        Domain,
+        FittedModel,
         RMRegressor,
         RMRegressorCV,
         RandomMappingFeatures,

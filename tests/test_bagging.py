@@ -1,6 +1,7 @@
 """Tests of BaggedRMR: split, shared mapping, average and pooled combination."""
 
 import pickle
+import warnings
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from threadpoolctl import threadpool_info
 
 from rmr_sklearn import BaggedRMR, RMRegressor
 from rmr_sklearn import _bagging as bagging_module
+from rmr_sklearn import _base as base_module
 
 MEMBER_PARAMS = {"n_components": 40, "weight_scale": 1.5, "alpha": 1e-2}
 
@@ -143,12 +145,14 @@ def test_threads_in_all_stay_within_n_jobs(
 ):
     X, y, _ = data
     records = []
-    original = bagging_module.sufficient_stats
+    original = base_module.sufficient_stats
 
     def recording(*args, n_jobs, **kwargs):
         records.append((n_jobs, _blas_threads()))
         return original(*args, n_jobs=n_jobs, **kwargs)
 
+    # Averaged members sum their rows through the base, pooled ones directly.
+    monkeypatch.setattr(base_module, "sufficient_stats", recording)
     monkeypatch.setattr(bagging_module, "sufficient_stats", recording)
     outside = _blas_threads()
     BaggedRMR(_member(), n_estimators=n_estimators, n_jobs=n_jobs, random_state=0).fit(
@@ -304,3 +308,12 @@ def test_pooled_multi_scale_members_are_the_single_fit():
     )
     averaged = BaggedRMR(member, n_estimators=3, random_state=0).fit(X, y)
     assert averaged.score(X, y) > 0.9
+
+
+def test_members_without_penalty_average_without_warnings(data):
+    X, y, _ = data
+    member = RMRegressor(n_components=20, weight_scale=1.0, alpha=0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        bagged = BaggedRMR(member, n_estimators=3, random_state=0).fit(X, y)
+    assert bagged.alpha_ == 0.0

@@ -5,7 +5,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from rmr_sklearn import RMRegressor
-from rmr_sklearn._base import set_fitted, sufficient_stats, validate_chunk
+from rmr_sklearn._base import sufficient_stats, validate_chunk
 from rmr_sklearn._mapping import RandomMappingFeatures, feature_map_of
 
 
@@ -42,18 +42,3 @@ def test_stats_entry_point_returns_one_per_group():
     )
     assert len(parts) == 3
     assert_allclose((parts[0] + parts[1] + parts[2]).gram, total.gram, rtol=1e-12)
-
-
-def test_set_fitted_stores_shapes_and_drops_stale_state():
-    model = RMRegressor(n_components=3)
-    mapping = RandomMappingFeatures(3, random_state=0).fit(np.eye(3)[:, :2])
-    coef, intercept = np.arange(6.0).reshape(3, 2), np.array([1.0, 2.0])
-    common = {"fit_intercept": True, "domain": (np.zeros((2, 2)), None)}
-    set_fitted(
-        model, mapping, coef[:, :1], intercept[:1], True, stats="stats", **common
-    )
-    assert model.coef_.shape == (3,) and model.intercept_ == 1.0
-    assert model.stats_ == "stats"
-    set_fitted(model, mapping, coef, intercept, False, no_stats_reason="why", **common)
-    assert model.coef_.shape == (2, 3)
-    assert not hasattr(model, "stats_")

@@ -275,6 +275,48 @@ def test_refit_false_keeps_only_the_search():
     assert "best_estimator_" not in vars(search)
 
 
+def test_refit_false_after_refit_true_keeps_nothing_of_the_old_model():
+    X, y = _dem(200)
+    search = RMRegressorCV(**GRID, weight_scales=RAW_SCALES, random_state=0)
+    search.fit(X, y)
+    assert hasattr(search, "stats_") and hasattr(search, "domain_")
+    search.set_params(refit=False).fit(X, y)
+    for name in ("stats_", "domain_", "coef_", "mapping_"):
+        assert not hasattr(search, name), name
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda search, X: search.predict(X),
+        lambda search, X: search.predict(X, return_std=True),
+        lambda search, X: search.predict_grid(X[:3, 0], X[:3, 1]),
+        lambda search, X: search.compact(),
+    ],
+    ids=["predict", "return_std", "predict_grid", "compact"],
+)
+def test_refit_false_model_methods_say_why_there_is_no_model(call):
+    X, y = _dem(200)
+    search = RMRegressorCV(**GRID, weight_scales=RAW_SCALES, refit=False).fit(X, y)
+    with pytest.raises(NotFittedError, match="refit=False"):
+        call(search, X)
+
+
+def test_best_estimator_owns_the_model_and_the_search_delegates():
+    X, y = _dem(300)
+    search = RMRegressorCV(**GRID, weight_scales=RAW_SCALES, random_state=0)
+    search.fit(X, y)
+    best = search.best_estimator_
+    assert search.mapping_ is best.mapping_
+    assert_array_equal(search.coef_, best.coef_)
+    assert_array_equal(search.domain_, best.domain_)
+    grid = search.predict_grid(np.linspace(0, 5e3, 4), np.linspace(0, 5e3, 3))
+    assert_array_equal(
+        grid, best.predict_grid(np.linspace(0, 5e3, 4), np.linspace(0, 5e3, 3))
+    )
+    assert search.compact() is search and not hasattr(best, "stats_")
+
+
 def test_float32_input_and_pickle_round_trip():
     X, y = _dem(300)
     search = RMRegressorCV(**GRID, weight_scales=RAW_SCALES, random_state=0)

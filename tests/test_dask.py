@@ -270,3 +270,16 @@ def test_rmregressorcv_block_folds_with_gap_tolerance_on_dask_arrays(client, dat
             dask_fit.cv_results_[key], numpy_fit.cv_results_[key], rtol=1e-8
         )
     assert dask_fit.best_params_ == numpy_fit.best_params_
+
+
+def test_predict_far_outside_the_domain_warns_for_dask_as_for_numpy(data):
+    X, Y, _ = data
+    model = _model().fit(X, Y[:, 0])
+    far = X + 10 * np.ptp(X, axis=0)
+    with pytest.warns(
+        UserWarning, match="outside the training domain"
+    ) as numpy_warning:
+        model.predict(far)
+    with pytest.warns(UserWarning, match="outside the training domain") as dask_warning:
+        model.predict(da.from_array(far, chunks=(450, 2)))
+    assert str(dask_warning[0].message) == str(numpy_warning[0].message)

@@ -17,6 +17,7 @@ from sklearn.preprocessing import StandardScaler
 from threadpoolctl import threadpool_info
 
 from rmr_sklearn import RandomMappingFeatures, RMRegressor
+from rmr_sklearn._domain import Domain
 from rmr_sklearn.datasets import make_terrain
 
 
@@ -111,6 +112,20 @@ def test_partial_fit_stream_equals_fit_without_standardisation(data):
     assert stream.stats_.n_samples == len(y)
 
 
+def test_partial_fit_stream_equals_fit_with_auto_alpha_on_many_rows():
+    # As the docstring says: without standardisation and with a numeric
+    # weight scale, an "auto" alpha is GCV's on the running statistics, which
+    # a fit of more than 1000 rows also uses.
+    X, y = terrain(n=2400)
+    params = {"standardize": False, "weight_scale": 6.0, "n_components": 60}
+    stream = RMRegressor(**params, random_state=0)
+    for rows in np.array_split(np.arange(len(y)), 10):
+        stream.partial_fit(X[rows], y[rows])
+    whole = RMRegressor(**params, random_state=0).fit(X, y)
+    assert stream.alpha_ == pytest.approx(whole.alpha_, rel=1e-10)
+    np.testing.assert_allclose(stream.coef_, whole.coef_, rtol=1e-7, atol=1e-9)
+
+
 def test_partial_fit_stream_keeps_first_batch_standardisation(data):
     X, y = data
     batches = np.array_split(np.arange(len(y)), 10)
@@ -144,6 +159,31 @@ def test_partial_fit_after_compact_is_a_clear_error(data):
     np.testing.assert_array_equal(model.predict(X), small_model().fit(X, y).predict(X))
     with pytest.raises(ValueError, match="fitted with a closed-form solver"):
         model.set_params(solver="sgd").partial_fit(X, y)
+
+
+def test_partial_fit_of_a_compact_sgd_model_says_it_was_compacted(data):
+    X, y = data
+    sgd = small_model(solver="sgd", max_iter=3, tol=None).fit(X, y).compact()
+    with pytest.raises(ValueError, match="was made compact"):
+        sgd.partial_fit(X, y)
+
+
+def test_fit_mapped_from_statistics_is_the_fit(data):
+    X, y = data
+    fitted = small_model().fit(X, y)
+    hooked = small_model().fit_mapped(
+        fitted.mapping_,
+        fitted.stats_,
+        domain=Domain.of_points(X),
+        single_target=True,
+    )
+    np.testing.assert_allclose(hooked.coef_, fitted.coef_, rtol=1e-12)
+    np.testing.assert_allclose(hooked.predict(X), fitted.predict(X), rtol=1e-12)
+    assert hooked.mapping_ is fitted.mapping_ and hooked.n_features_in_ == 2
+    from_rows = small_model().fit_mapped(fitted.mapping_, X=X, y=y)
+    np.testing.assert_allclose(from_rows.coef_, fitted.coef_, rtol=1e-10)
+    with pytest.raises(ValueError, match="needs the training rows"):
+        small_model().fit_mapped(fitted.mapping_, fitted.stats_)
 
 
 @pytest.mark.parametrize("keep_stats", [True, False])
@@ -700,7 +740,7 @@ def test_nufft_backend_gives_the_direct_model(noisy_surface, activation):
     # Predictions by nufft too, at many points.
     many = np.tile(X, (10, 1))
     np.testing.assert_allclose(
-        nufft._predict_validated(many, 1), direct.predict(many), atol=1e-9 * np.ptp(y)
+        nufft.predict(many), direct.predict(many), atol=1e-9 * np.ptp(y)
     )
 
 

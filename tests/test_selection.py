@@ -2,18 +2,12 @@
 
 import numpy as np
 import pytest
-from numpy.testing import assert_allclose
 from sklearn.metrics import mean_squared_error, r2_score
 from sklearn.model_selection import KFold, LeaveOneGroupOut, ShuffleSplit
 
 from rmr_sklearn._mapping import RandomMappingFeatures, feature_map_of
-from rmr_sklearn._selection import (
-    SCORERS,
-    fold_labels,
-    residual_sum_of_squares,
-    score_splits,
-)
-from rmr_sklearn._solve import solve_ridge
+from rmr_sklearn._selection import SCORERS, fold_labels, score_splits
+from rmr_sklearn._solve import residual_sum_of_squares, solve_ridge
 from rmr_sklearn._stats import accumulate_group_stats, accumulate_stats
 
 
@@ -30,20 +24,6 @@ def _stats(X, Y, featurize, weights, **offsets):
     offsets.setdefault("y_offset", Y.mean(axis=0))
     offsets.setdefault("s_offset", featurize(X[:1])[0])
     return accumulate_stats(X, Y, featurize, sample_weight=weights, **offsets)
-
-
-def test_residual_sum_of_squares_equals_the_materialised_error(problem):
-    X, Y, featurize, weights = problem
-    stats = _stats(X, Y, featurize, weights, y_offset=np.array([49.0, 51.0]))
-    rng = np.random.RandomState(2)
-    coef, intercept = rng.normal(size=(12, 2)), np.array([50.5, 49.5])
-    residual = Y - (featurize(X)[:, :12] @ coef + intercept)
-    expected = weights @ residual**2
-    assert_allclose(residual_sum_of_squares(stats, coef, intercept), expected)
-    # Several models at once, stacked along the middle axis.
-    stacked = np.stack([coef, 2 * coef], axis=1)
-    both = residual_sum_of_squares(stats, stacked, np.stack([intercept, intercept]))
-    assert_allclose(both[0], expected)
 
 
 @pytest.mark.parametrize("scoring", sorted(SCORERS))

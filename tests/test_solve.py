@@ -4,7 +4,7 @@ from scipy import linalg
 from sklearn.linear_model import Ridge
 
 from rmr_sklearn._mapping import RandomMappingFeatures, feature_map_of
-from rmr_sklearn._solve import ridge_path, solve_ridge
+from rmr_sklearn._solve import residual_sum_of_squares, ridge_path, solve_ridge
 from rmr_sklearn._stats import accumulate_stats
 
 
@@ -182,3 +182,26 @@ def test_per_feature_penalties_are_the_weighted_ridge(features):
     ):
         reference = solve_ridge(stats.leading(m), alpha, penalty_weights=weights[:m])
         np.testing.assert_allclose(path_coef, reference[0], rtol=1e-8, atol=1e-10)
+
+
+def test_residual_sum_of_squares_equals_the_materialised_error():
+    X, Y, featurize, weights = _features()
+    stats = accumulate_stats(
+        X,
+        Y,
+        featurize,
+        sample_weight=weights,
+        y_offset=np.array([49.0, 51.0]),
+        s_offset=featurize(X[:1])[0],
+    )
+    rng = np.random.RandomState(2)
+    coef, intercept = rng.normal(size=(12, 2)), np.array([50.5, 49.5])
+    residual = Y - (featurize(X)[:, :12] @ coef + intercept)
+    expected = weights @ residual**2
+    np.testing.assert_allclose(
+        residual_sum_of_squares(stats, coef, intercept), expected
+    )
+    # Several models at once, stacked along the middle axis.
+    stacked = np.stack([coef, 2 * coef], axis=1)
+    both = residual_sum_of_squares(stats, stacked, np.stack([intercept, intercept]))
+    np.testing.assert_allclose(both[0], expected)

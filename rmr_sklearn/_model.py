@@ -1,0 +1,234 @@
+"""The fitted model: one value that holds everything a fitted random mapping
+ridge model is, and the functions that predict with it.
+
+An estimator that has been fitted holds one :class:`FittedModel`; its public
+attributes (``coef_``, ``mapping_``, ``stats_``, ...) are read from it, and
+meta-estimators own fitted estimators rather than copies of their state. This
+module knows nothing of estimators: it takes validated arrays.
+"""
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from rmr_sklearn._fourier import (
+    choose_predict_backend,
+    fourier_applies,
+    fourier_grid,
+    fourier_predict,
+)
+from rmr_sklearn._mapping import feature_map_of
+from rmr_sklearn._parallel import map_in_threads, thread_count
+from rmr_sklearn._solve import RidgePosterior, solve_ridge
+from rmr_sklearn._stats import block_rows
+
+__all__ = [
+    "COMPACTED",
+    "FittedModel",
+    "as_grid",
+    "grid_axis",
+    "grid_points",
+    "solved_model",
+]
+
+COMPACTED = (
+    "was made compact: compact() dropped the statistics that partial_fit and "
+    "predict(return_std=True) need; refit it, and call compact() only on the "
+    "model you save"
+)
+
+
+@dataclass(frozen=True)
+class FittedModel:
+    """A fitted model ``y = coef_ᵀ g(W x + b) + intercept_``.
+
+    Attributes
+    ----------
+    mapping : RandomMappingFeatures
+        The fitted mapping.
+    coef : ndarray of shape (M, T)
+    intercept : ndarray of shape (T,)
+    alpha : float
+        The penalty the coefficients were solved with (for SGD, its penalty
+        on the summed errors; for an average of models, theirs).
+    single_target : bool
+        Whether y was 1-d: the estimator's ``coef_`` is then (M,) and its
+        ``intercept_`` a float.
+    fit_intercept : bool
+    solver : str
+        The solver that fitted it: ``"sgd"``, or the closed-form one.
+    domain : Domain
+        The training rows' bounding box and coverage.
+    penalty_weights : ndarray of shape (M,) or None
+        Per-feature weights of the penalty (None: all ones).
+    stats : SufficientStats or None
+        The statistics the coefficients solve; None when none were kept.
+    sgd_state : SGDState or None
+        What continues an SGD fit.
+    no_stats_reason : str or None
+        Without statistics, why (quoted by ``partial_fit`` and
+        ``return_std``).
+    n_iter : int
+        Passes over the data.
+    """
+
+    mapping: object
+    coef: np.ndarray
+    intercept: np.ndarray
+    alpha: float
+    single_target: bool
+    fit_intercept: bool
+    solver: str
+    domain: object
+    penalty_weights: np.ndarray | None = None
+    stats: object = None
+    sgd_state: object = None
+    no_stats_reason: str | None = None
+    n_iter: int = 1
+
+    @property
+    def n_targets(self):
+        return self.coef.shape[1]
+
+    def compact(self):
+        """The same model without what only continuing the fit needs."""
+        return replace(self, stats=None, sgd_state=None, no_stats_reason=COMPACTED)
+
+    def posterior(self, owner):
+        """The model's :class:`~rmr_sklearn._solve.RidgePosterior`, or an
+        error naming ``owner`` (the estimator's class name) and why it has
+        none."""
+        if self.stats is None:
+            raise ValueError(
+                f"This {owner} {self.no_stats_reason}; predict(return_std=True) "
+                "needs the statistics the model was solved from."
+            )
+        return RidgePosterior(
+            self.stats,
+            self.coef,
+            self.intercept,
+            self.alpha,
+            self.fit_intercept,
+            self.penalty_weights,
+        )
+
+    def shaped(self, values):
+        """Rows of values for every target, (n, T), shaped as y was."""
+        return values[:, 0] if self.single_target else values
+
+    # -- prediction -----------------------------------------------------------
+
+    def predict(self, X, *, algorithm="auto", batch_size=None, n_jobs=None):
+        """Predictions at validated numpy rows, (n, T), in X's precision, by
+        the backend ``algorithm`` and the rows call for."""
+        feature_map = feature_map_of(self.mapping)
+        n_threads = thread_count(n_jobs, X.shape[0])
+        if algorithm == "auto":
+            algorithm = choose_predict_backend(
+                feature_map, X, n_targets=self.n_targets, n_threads=n_threads
+            )
+        if algorithm == "nufft" and fourier_applies(feature_map):
+            return fourier_predict(
+                feature_map, self.coef, self.intercept, X, n_threads=n_threads
+            ).astype(X.dtype, copy=False)
+        coef, intercept = self.coef.astype(X.dtype), self.intercept.astype(X.dtype)
+
+        def predict_block(block):
+            return feature_map(block) @ coef + intercept
+
+        return self._in_blocks(predict_block, X, batch_size, n_jobs)
+
+    def std(self, X, posterior, *, batch_size=None, n_jobs=None):
+        """Predictive standard deviations at validated numpy rows, (n, T)."""
+        feature_map = feature_map_of(self.mapping)
+
+        def std_block(block):
+            return np.sqrt(posterior.variance(feature_map(block))).astype(X.dtype)
+
+        return self._in_blocks(std_block, X, batch_size, n_jobs)
+
+    def grid(self, xs, ys, *, algorithm="auto", batch_size=None, n_jobs=None):
+        """Predictions on the grid ``xs`` x ``ys``, (T, n_y, n_x): exact
+        separable products for sin and cos mappings, else point by point."""
+        feature_map = feature_map_of(self.mapping)
+        if fourier_applies(feature_map):
+            return fourier_grid(feature_map, self.coef, self.intercept, xs, ys)
+        values = self.predict(
+            grid_points(xs, ys),
+            algorithm=algorithm,
+            batch_size=batch_size,
+            n_jobs=n_jobs,
+        )
+        return as_grid(values, xs, ys)
+
+    def _in_blocks(self, predict_block, X, batch_size, n_jobs):
+        """``predict_block`` over row blocks of X on threads, in row order
+        (bounded memory for predictions of many points)."""
+        rows = batch_size or block_rows(
+            self.mapping.weights_.shape[0], X.dtype.itemsize
+        )
+        starts = range(0, X.shape[0], rows)
+        n_threads = thread_count(n_jobs, len(starts))
+        parts = map_in_threads(
+            lambda start: predict_block(X[start : start + rows]), starts, n_threads
+        )
+        if not parts:
+            return np.empty((0, self.n_targets), dtype=X.dtype)
+        return np.concatenate(parts) if len(parts) > 1 else parts[0]
+
+
+def grid_axis(axis, name):
+    """A grid's axis as a 1-d float64 array of finite coordinates."""
+    axis = np.asarray(axis, dtype=np.float64).ravel()
+    if axis.size == 0 or not np.isfinite(axis).all():
+        raise ValueError(
+            f"{name} must hold at least one finite coordinate, and only finite "
+            f"ones; got {axis.size} values."
+        )
+    return axis
+
+
+def grid_points(xs, ys):
+    """The points of the grid ``xs`` x ``ys``, x fastest, shape (n, 2)."""
+    return np.column_stack([np.tile(xs, ys.size), np.repeat(ys, xs.size)])
+
+
+def as_grid(values, xs, ys):
+    """Values at :func:`grid_points` (x fastest), (n, T), as (T, n_y, n_x)."""
+    values = values.reshape(values.shape[0], -1)
+    return np.moveaxis(values.reshape(ys.size, xs.size, -1), -1, 0)
+
+
+def solved_model(
+    mapping,
+    stats,
+    alpha,
+    *,
+    solver,
+    fit_intercept,
+    single_target,
+    domain,
+    penalty_weights=None,
+):
+    """The model whose coefficients solve ``stats`` with penalty ``alpha``:
+    the one solve of every closed-form fit (a fit, a partial_fit, a refit of a
+    search, a pooled ensemble, a tile)."""
+    coef, intercept = solve_ridge(
+        stats,
+        alpha,
+        solver=solver,
+        fit_intercept=fit_intercept,
+        penalty_weights=penalty_weights,
+    )
+    return FittedModel(
+        mapping,
+        coef,
+        intercept,
+        float(alpha),
+        single_target,
+        fit_intercept,
+        solver,
+        domain,
+        penalty_weights=penalty_weights,
+        stats=stats,
+    )

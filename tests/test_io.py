@@ -1,20 +1,27 @@
+import errno
+import os
+import pickle
+import stat
 import sys
 
 import numpy as np
 import pytest
 
+from rmr_sklearn import RMRegressor
 from rmr_sklearn.io import (
     PointCloud,
     read_las,
     read_ply,
     read_points,
     read_xyz,
+    save_model,
     write_ascii_grid,
     write_geotiff,
     write_grid,
     write_hillshade_png,
     write_npy,
 )
+from rmr_sklearn.io._safe import atomic_write
 
 POINTS = np.array(
     [
@@ -493,3 +500,128 @@ def test_writers_name_their_extra(tmp_path, monkeypatch, name, module, extra):
     monkeypatch.setitem(sys.modules, module, None)
     with pytest.raises(ImportError, match=rf'pip install "rmr_sklearn\[{extra}\]"'):
         write_grid(tmp_path / name, _grid(), XS, YS)
+
+
+# -- safe writes --------------------------------------------------------------
+
+
+def _fail_half_way(*args, **kwargs):
+    """A writer that stops after a few bytes, as on a full disk."""
+    file = next(
+        a for a in args if isinstance(a, (str, os.PathLike)) or hasattr(a, "write")
+    )
+    if isinstance(file, (str, os.PathLike)):
+        with open(file, "wb") as f:
+            f.write(b"half")
+    else:
+        file.write(b"half" if "b" in file.mode else "half")
+    raise OSError(errno.ENOSPC, "No space left on device")
+
+
+@pytest.mark.parametrize(
+    "name, module, function",
+    [
+        ("dem.asc", "numpy", "savetxt"),
+        ("dem.tif", "tifffile", "imwrite"),
+        ("dem.npy", "numpy", "save"),
+        ("dem.png", "matplotlib.image", "imsave"),
+    ],
+)
+def test_a_failed_grid_write_keeps_the_old_file(
+    tmp_path, monkeypatch, name, module, function
+):
+    module = pytest.importorskip(module)
+    path = tmp_path / name
+    path.write_bytes(b"the old grid")
+    monkeypatch.setattr(module, function, _fail_half_way)
+    with pytest.raises(OSError, match="No space left"):
+        write_grid(path, _grid(), XS, YS)
+    assert path.read_bytes() == b"the old grid"
+    assert os.listdir(tmp_path) == [name]  # no temporary file left behind
+
+
+def test_write_npy_of_a_ragged_grid_keeps_the_old_file(tmp_path):
+    path = tmp_path / "dem.npy"
+    write_npy(path, _grid())
+    with pytest.raises(ValueError, match="inhomogeneous"):
+        write_npy(path, [[1.0, 2.0], [3.0]])
+    np.testing.assert_array_equal(np.load(path), _grid())
+    assert os.listdir(tmp_path) == ["dem.npy"]
+
+
+def test_atomic_write_permissions(tmp_path):
+    old = os.umask(0o027)
+    try:
+        with atomic_write(tmp_path / "new.txt", "w") as f:
+            f.write("new")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE((tmp_path / "new.txt").stat().st_mode) == 0o640
+    kept = tmp_path / "kept.txt"
+    kept.write_text("old")
+    kept.chmod(0o604)
+    with atomic_write(kept, "w") as f:
+        f.write("new")
+    assert kept.read_text() == "new"
+    assert stat.S_IMODE(kept.stat().st_mode) == 0o604
+
+
+def test_atomic_write_replaces_the_file_a_link_points_to(tmp_path):
+    target = tmp_path / "real.txt"
+    target.write_text("old")
+    link = tmp_path / "link.txt"
+    link.symlink_to(target)
+    with atomic_write(link, "w") as f:
+        f.write("new")
+    assert link.is_symlink() and target.read_text() == "new"
+
+
+def test_atomic_write_refuses_a_folder_and_cleans_up_after_ctrl_c(tmp_path):
+    (tmp_path / "folder").mkdir()
+    with pytest.raises(IsADirectoryError):
+        with atomic_write(tmp_path / "folder"):
+            pass
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_write(tmp_path / "grid.npy") as f:
+            f.write(b"half")
+            raise KeyboardInterrupt
+    assert os.listdir(tmp_path) == ["folder"]
+
+
+def test_atomic_write_errors_name_the_file_asked_for(tmp_path):
+    path = tmp_path / "none" / "dem.npy"
+    with pytest.raises(FileNotFoundError) as error:
+        write_npy(path, _grid())
+    assert error.value.filename == str(path)
+
+
+# -- model files --------------------------------------------------------------
+
+
+def _small_model(**params):
+    rng = np.random.RandomState(0)
+    X = rng.uniform(size=(60, 2))
+    params = {"n_components": 5, "weight_scale": 1.0, "alpha": 1.0, **params}
+    return RMRegressor(**params).fit(X, X[:, 0])
+
+
+def test_a_model_that_cannot_be_pickled_keeps_the_old_file(tmp_path):
+    path = tmp_path / "m.pkl"
+    save_model(_small_model(), path)
+    saved = path.read_bytes()
+    with pytest.raises((pickle.PicklingError, AttributeError), match="lambda"):
+        save_model(_small_model(activation=lambda z: z), path)
+    assert path.read_bytes() == saved
+    assert os.listdir(tmp_path) == ["m.pkl"]
+
+
+def test_a_failed_skops_save_keeps_the_old_file(tmp_path, monkeypatch):
+    sio = pytest.importorskip("skops.io")
+    path = tmp_path / "m.skops"
+    save_model(_small_model(), path)
+    saved = path.read_bytes()
+    monkeypatch.setattr(sio, "dump", _fail_half_way)
+    with pytest.raises(OSError, match="No space left"):
+        save_model(_small_model(), path)
+    assert path.read_bytes() == saved
+    assert os.listdir(tmp_path) == ["m.skops"]

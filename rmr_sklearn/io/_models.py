@@ -1,15 +1,22 @@
 """Model files: skops' format, which loads without running code, and pickles."""
 
+import functools
 import os
+import pickle
 from pathlib import Path
 
 from rmr_sklearn.io._common import dispatch
+from rmr_sklearn.io._safe import atomic_write
 
 _MODEL_FORMATS = {".skops": "skops", ".pkl": "pickle", ".pickle": "pickle"}
 
 
 def save_model(model, path):
     """Save a model, in the format its file's extension names.
+
+    The file is written beside ``path`` and renamed into place once it is
+    complete: if saving fails (a model that cannot be pickled, a full disk),
+    a file already at ``path`` is left as it was.
 
     Parameters
     ----------
@@ -50,14 +57,12 @@ def save_model(model, path):
     >>> bool((loaded.predict(X) == model.predict(X)).all())
     True
     """
-    fmt = dispatch(path, _MODEL_FORMATS, "model file")
-    if fmt == "skops":
-        _skops_io("save_model").dump(model, path)
-        return
-    import pickle
-
-    with open(path, "wb") as f:
-        pickle.dump(model, f, protocol=pickle.HIGHEST_PROTOCOL)
+    if dispatch(path, _MODEL_FORMATS, "model file") == "skops":
+        dump = _skops_io("save_model").dump
+    else:
+        dump = functools.partial(pickle.dump, protocol=pickle.HIGHEST_PROTOCOL)
+    with atomic_write(path) as f:
+        dump(model, f)
 
 
 def load_model(path):
@@ -191,8 +196,6 @@ def _load_skops(path):
 
 
 def _load_pickle(path):
-    import pickle
-
     with open(path, "rb") as f:
         try:
             return pickle.load(f)

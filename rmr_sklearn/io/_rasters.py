@@ -19,10 +19,15 @@ from rmr_sklearn.io._common import (
     is_epsg_key,
     require,
 )
+from rmr_sklearn.io._safe import atomic_write
 
 
 def write_grid(path, z, xs, ys, **kwargs):
     """Write a grid, choosing the format by the file's extension.
+
+    Every writer writes a new file beside ``path`` and renames it into place
+    once it is complete: if writing fails, a file already at ``path`` is left
+    as it was.
 
     Parameters
     ----------
@@ -126,7 +131,7 @@ def write_ascii_grid(path, z, xs, ys, *, nodata=-9999.0):
         f"cellsize {float(grid.dx)!r}\nNODATA_value {float(nodata)!r}\n"
     )
     values = np.where(np.isnan(grid.values), nodata, grid.values)
-    with open(path, "w") as f:
+    with atomic_write(path, "w") as f:
         f.write(header)
         # Ten significant digits: 0.1 mm on a 10 km relief.
         np.savetxt(f, values, fmt="%.10g")
@@ -214,9 +219,10 @@ def write_geotiff(path, z, xs, ys, *, crs=None):
         (34735, short, len(directory), directory, True),
         (42113, ascii, 0, "nan", True),
     ]
-    tifffile.imwrite(
-        path, grid.values, photometric="minisblack", metadata=None, extratags=tags
-    )
+    with atomic_write(path) as f:
+        tifffile.imwrite(
+            f, grid.values, photometric="minisblack", metadata=None, extratags=tags
+        )
 
 
 def write_npy(path, z):
@@ -248,7 +254,7 @@ def write_npy(path, z):
     [[1.0, 0.0], [0.0, 1.0]]
     """
     # A file object, so that np.save does not add ".npy" to another extension.
-    with open(path, "wb") as f:
+    with atomic_write(path) as f:
         np.save(f, np.asarray(z))
 
 
@@ -306,7 +312,8 @@ def write_hillshade_png(path, z, xs, ys):
         filled, cmap=matplotlib.colormaps["terrain"], dx=grid.dx, dy=grid.dy
     )
     rgba[missing, 3] = 0.0
-    imsave(path, rgba)
+    with atomic_write(path) as f:
+        imsave(f, rgba, format="png")
 
 
 # -- helpers -------------------------------------------------------------------

@@ -7,9 +7,17 @@ import sys
 import numpy as np
 import pytest
 
-from rmr_sklearn import RMRegressor
+from rmr_sklearn import (
+    BaggedRMR,
+    BlockKFold,
+    RandomMappingFeatures,
+    RMRegressor,
+    RMRegressorCV,
+)
+from rmr_sklearn._registry import model_classes, type_name
 from rmr_sklearn.io import (
     PointCloud,
+    load_model,
     read_las,
     read_ply,
     read_points,
@@ -625,3 +633,98 @@ def test_a_failed_skops_save_keeps_the_old_file(tmp_path, monkeypatch):
         save_model(_small_model(), path)
     assert path.read_bytes() == saved
     assert os.listdir(tmp_path) == ["m.skops"]
+
+
+def _estimators():
+    small = {"n_components": 8, "weight_scale": 1.0, "alpha": 1.0, "random_state": 0}
+    member = RMRegressor(**small)
+    return {
+        "RMRegressor": RMRegressor(**small),
+        "RMRegressor-sgd": RMRegressor(**small, solver="sgd"),
+        "RMRegressorCV": RMRegressorCV(
+            n_components=[8], alphas=[0.1, 1.0], random_state=0
+        ),
+        "RMRegressorCV-BlockKFold": RMRegressorCV(
+            n_components=[8],
+            alphas=[0.1, 1.0],
+            cv=BlockKFold(spacing=0.3),
+            random_state=0,
+        ),
+        "RMRegressorCV-multi-scale": RMRegressorCV(
+            n_components=[(20, 40)], alphas=[0.1, 1.0], random_state=0
+        ),
+        "BaggedRMR-average": BaggedRMR(
+            estimator=member, n_estimators=2, random_state=0
+        ),
+        "BaggedRMR-pooled": BaggedRMR(
+            estimator=member, n_estimators=2, combine="pooled", random_state=0
+        ),
+        "RandomMappingFeatures": RandomMappingFeatures(
+            n_components=8, weight_scale=1.0, random_state=0
+        ),
+    }
+
+
+@pytest.mark.filterwarnings("ignore::sklearn.exceptions.ConvergenceWarning")
+@pytest.mark.parametrize("compact", [False, True], ids=["fitted", "compact"])
+@pytest.mark.parametrize("suffix", [".skops", ".pkl"])
+@pytest.mark.parametrize("name", list(_estimators()))
+def test_every_estimator_saves_and_loads_back(tmp_path, name, suffix, compact):
+    if suffix == ".skops":
+        pytest.importorskip("skops")
+    model = _estimators()[name]
+    if compact and not hasattr(model, "compact"):
+        pytest.skip(f"{name} has no compact()")
+    rng = np.random.RandomState(0)
+    X = rng.uniform(size=(120, 2))
+    model.fit(X, np.sin(3 * X[:, 0]) + X[:, 1])
+    if compact:
+        model.compact()
+    path = tmp_path / f"model{suffix}"
+    save_model(model, path)
+    loaded = load_model(path)
+    assert type(loaded) is type(model)
+    use = "transform" if name == "RandomMappingFeatures" else "predict"
+    np.testing.assert_array_equal(getattr(loaded, use)(X), getattr(model, use)(X))
+
+
+def test_the_trusted_classes_are_the_package_s_model_classes():
+    import rmr_sklearn
+
+    classes = set(model_classes())
+    public = {getattr(rmr_sklearn, name) for name in rmr_sklearn.__all__}
+    assert {cls for cls in public if isinstance(cls, type)} <= classes
+    names = {type_name(cls) for cls in classes}
+    assert {
+        "rmr_sklearn._domain.Coverage",
+        "rmr_sklearn._sgd.SGDState",
+        "rmr_sklearn._stats.SufficientStats",
+    } <= names
+    # The edges (files, command lines) hold nothing a model is made of.
+    assert not [
+        name
+        for name in names
+        if name.startswith(("rmr_sklearn.io", "rmr_sklearn._cli"))
+    ]
+
+
+def test_the_registry_finds_a_new_class_in_any_module(tmp_path, monkeypatch):
+    package = tmp_path / "registry_probe"
+    (package / "sub").mkdir(parents=True)
+    (package / "io").mkdir()
+    for path, text in {
+        "__init__.py": "",
+        "_tiled.py": "class TiledModel:\n    pass\n",
+        "sub/__init__.py": "",
+        "sub/_state.py": "from registry_probe._tiled import TiledModel\n"
+        "class TileState:\n    pass\n",
+        "io/__init__.py": "class PointFile:\n    pass\n",
+        "_optional.py": "import no_such_optional_package\nclass Never:\n    pass\n",
+    }.items():
+        (package / path).write_text(text)
+    monkeypatch.syspath_prepend(tmp_path)
+    names = [type_name(cls) for cls in model_classes("registry_probe")]
+    assert names == [
+        "registry_probe._tiled.TiledModel",
+        "registry_probe.sub._state.TileState",
+    ]

@@ -5,6 +5,7 @@ import os
 import pickle
 from pathlib import Path
 
+from rmr_sklearn._registry import model_classes, type_name
 from rmr_sklearn.io._common import dispatch
 from rmr_sklearn.io._safe import atomic_write
 
@@ -69,11 +70,14 @@ def load_model(path):
     """Load a model saved by :func:`save_model`.
 
     A ``.skops`` file is read by skops, which rebuilds the model from the
-    types the file lists and runs no code from it. skops trusts the numpy and
-    scikit-learn types a model holds; ``load_model`` also trusts
-    rmr_sklearn's own (its estimators, the mapping, the statistics, the
-    coverage raster and SGD's state), those that the file holds, and refuses
-    a file that holds any other type.
+    types the file lists and runs no code from it. skops trusts Python's
+    numbers and containers, numpy's and scipy's arrays and functions and
+    scikit-learn's estimators; ``load_model`` also trusts the classes that
+    rmr_sklearn's models are made of (every class of the package outside
+    :mod:`rmr_sklearn.io` and the command line: the estimators, splitters
+    such as :class:`~rmr_sklearn.BlockKFold`, the mapping, the statistics,
+    the coverage raster, SGD's state), and refuses a file that holds any
+    other type.
 
     Parameters
     ----------
@@ -145,28 +149,6 @@ def _skops_io(caller):
     return skops.io
 
 
-def _trusted_model_types():
-    """The names, as skops spells them, of rmr_sklearn's types in a model."""
-    from rmr_sklearn._bagging import BaggedRMR
-    from rmr_sklearn._cv import RMRegressorCV
-    from rmr_sklearn._domain import Coverage
-    from rmr_sklearn._mapping import RandomMappingFeatures
-    from rmr_sklearn._regressor import RMRegressor
-    from rmr_sklearn._sgd import SGDState
-    from rmr_sklearn._stats import SufficientStats
-
-    types = (
-        BaggedRMR,
-        Coverage,
-        RMRegressor,
-        RMRegressorCV,
-        RandomMappingFeatures,
-        SGDState,
-        SufficientStats,
-    )
-    return {f"{cls.__module__}.{cls.__qualname__}" for cls in types}
-
-
 def _load_skops(path):
     import json
     import zipfile
@@ -178,13 +160,16 @@ def _load_skops(path):
         raise ValueError(
             f"{os.fspath(path)} is not a skops model file: {exc}."
         ) from exc
-    refused = sorted(untrusted - _trusted_model_types())
+    refused = sorted(untrusted - {type_name(cls) for cls in model_classes()})
     if refused:
         raise ValueError(
             f"{os.fspath(path)} holds types that load_model does not trust: "
-            f"{', '.join(refused)}; it loads only rmr_sklearn's, numpy's and "
-            "scikit-learn's. If you trust the file's source, review them with "
-            "skops.io.get_untrusted_types and load it with skops.io.load."
+            f"{', '.join(refused)}; it trusts those that skops trusts by default "
+            "(Python's numbers and containers, numpy's and scipy's arrays and "
+            "functions, scikit-learn's estimators) and the classes that "
+            "rmr_sklearn's models are made of. If you trust the file's source, "
+            "review them with skops.io.get_untrusted_types and load it with "
+            "skops.io.load."
         )
     try:
         # Exactly the types of ours that the file holds.

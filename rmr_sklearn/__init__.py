@@ -5,14 +5,21 @@ random mapping features ``s = g(W x + b)`` and ridge regression solved from
 additive sufficient statistics.
 """
 
-from rmr_sklearn._bagging import BaggedRMR
-from rmr_sklearn._cv import RMRegressorCV
-from rmr_sklearn._mapping import RandomMappingFeatures
-from rmr_sklearn._model_selection import BlockKFold
-from rmr_sklearn._parallel import reporting_progress
-from rmr_sklearn._regressor import RMRegressor
+import importlib
 
 __version__ = "0.2.0"
+
+# The public names and the modules that define them, imported on first use
+# (PEP 562) so that ``rmr --version`` and ``rmr --help`` do not wait seconds
+# for scikit-learn and scipy.
+_PUBLIC = {
+    "BaggedRMR": "rmr_sklearn._bagging",
+    "BlockKFold": "rmr_sklearn._model_selection",
+    "RMRegressor": "rmr_sklearn._regressor",
+    "RMRegressorCV": "rmr_sklearn._cv",
+    "RandomMappingFeatures": "rmr_sklearn._mapping",
+    "reporting_progress": "rmr_sklearn._parallel",
+}
 
 __all__ = [
     "BaggedRMR",
@@ -23,3 +30,15 @@ __all__ = [
     "__version__",
     "reporting_progress",
 ]
+
+
+def __getattr__(name):
+    if name not in _PUBLIC:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(_PUBLIC[name]), name)
+    globals()[name] = value  # once imported, a plain attribute
+    return value
+
+
+def __dir__():
+    return sorted({*globals(), *_PUBLIC})

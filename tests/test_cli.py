@@ -7,8 +7,8 @@ from argparse import _SubParsersAction
 import numpy as np
 import pytest
 
-from rmr_sklearn import RMRegressor, __version__, _cli
-from rmr_sklearn._cli import demo, main
+from rmr_sklearn import RMRegressor, __version__
+from rmr_sklearn._cli import _commands, _output, _parser, demo, main
 from rmr_sklearn.io import load_model, read_points, save_model
 
 # Small and quick: the weight scale given, the penalty chosen.
@@ -283,8 +283,8 @@ def test_nan_rows_are_refused_then_dropped_with_drop_nan(tmp_path, capsys):
 def test_progress_bar_on_a_terminal(tmp_path, capsys, monkeypatch):
     pytest.importorskip("tqdm")
     path = _write_xyz(tmp_path / "cloud.xyz")
-    monkeypatch.setattr(_cli, "_stderr_is_terminal", lambda: True)
-    monkeypatch.setattr(_cli, "_PROGRESS_DELAY", 0)
+    monkeypatch.setattr(_output, "stderr_is_terminal", lambda: True)
+    monkeypatch.setattr(_output, "PROGRESS_DELAY", 0)
     argv = ["fit", path, "-o", tmp_path / "m.pkl", *FAST, "--algorithm", "direct"]
     status, _, err = _run(capsys, *argv)
     assert status == 0 and "fit:" in err and "/2.00k" in err
@@ -523,17 +523,18 @@ def test_user_errors_about_model_files(fitted, tmp_path, capsys):
 
 def test_a_bug_keeps_its_traceback(monkeypatch):
     # A ValueError raised by numpy, not by our code: not a user error.
-    monkeypatch.setattr(_cli, "_info", lambda args: np.zeros(2) + np.zeros(3))
+    commands = _commands.COMMANDS
+    monkeypatch.setitem(commands, "info", lambda args: np.zeros(2) + np.zeros(3))
     with pytest.raises(ValueError, match="broadcast"):
         main(["info", "m.skops"])
-    monkeypatch.setattr(_cli, "_info", lambda args: {}["key"])
+    monkeypatch.setitem(commands, "info", lambda args: {}["key"])
     with pytest.raises(KeyError):
         main(["info", "m.skops"])
 
     def broken_import(args):
         from rmr_sklearn import no_such_name  # noqa: F401
 
-    monkeypatch.setattr(_cli, "_info", broken_import)
+    monkeypatch.setitem(commands, "info", broken_import)
     with pytest.raises(ImportError, match="no_such_name"):
         main(["info", "m.skops"])
 
@@ -551,9 +552,9 @@ def test_a_missing_optional_package_is_a_user_error(tmp_path, capsys, monkeypatc
 
 
 def test_help_shows_every_option_with_its_default(capsys):
-    parser = _cli._parser()
+    parser = _parser.parser()
     (commands,) = [a for a in parser._actions if isinstance(a, _SubParsersAction)]
-    formatter = _cli._Formatter("rmr")
+    formatter = _parser.Formatter("rmr")
     for name, sub in commands.choices.items():
         with pytest.raises(SystemExit) as exit:
             main([name, "--help"])
@@ -587,6 +588,21 @@ def test_python_m_rmr_sklearn_version():
     assert result.stdout.strip() == f"rmr {__version__}"
 
 
+@pytest.mark.parametrize("option", ["--version", "--help"])
+def test_version_and_help_import_neither_numpy_nor_scikit_learn(option):
+    code = (
+        "import sys\nfrom rmr_sklearn._cli import main\ntry:\n"
+        f"    main([{option!r}])\nexcept SystemExit:\n    pass\n"
+        "print(*sorted(sys.modules), file=sys.stderr)"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120
+    )
+    assert result.returncode == 0, result.stderr
+    imported = {name.split(".")[0] for name in result.stderr.split()}
+    assert not imported & {"numpy", "scipy", "sklearn", "pandas"}
+
+
 def test_demo_on_a_point_file(tmp_path, capsys):
     path = _write_xyz(tmp_path / "cloud.xyz", n=3000)
     results = demo(
@@ -615,9 +631,9 @@ def test_a_skops_model_without_skops_is_refused_before_the_fit(
     tmp_path, capsys, monkeypatch
 ):
     fitted = []
-    monkeypatch.setattr(_cli, "find_spec", lambda name: None)
+    monkeypatch.setattr(_commands, "find_spec", lambda name: None)
     monkeypatch.setattr(
-        _cli.RMRegressor, "fit", lambda self, *args: fitted.append(1) or self
+        RMRegressor, "fit", lambda self, *args: fitted.append(1) or self
     )
     points = tmp_path / "points.xyz"
     np.savetxt(points, np.random.RandomState(0).uniform(size=(50, 3)))

@@ -1,0 +1,86 @@
+"""``rmr demo``: the set-up job, a fit of the jacksboro DEM.
+
+Its imports are inside :func:`demo`, so that importing the command line
+(``rmr --version``) does not import numpy and scikit-learn.
+"""
+
+import pickle
+import time
+
+from rmr_sklearn._cli._parser import parser
+
+
+def demo(argv=None, *, args=None):
+    """Run the demo: fit RMRegressor on a random share of a DEM's cells.
+
+    Parameters
+    ----------
+    argv : list of str, default=None
+        The ``rmr demo`` options (a leading ``"demo"`` is allowed).
+    args : argparse.Namespace, default=None
+        Options parsed already (instead of ``argv``).
+
+    Returns
+    -------
+    results : dict
+        ``rmse``, ``r2``, ``fit_seconds``, ``model_bytes`` (the compact model,
+        pickled) and ``cloud_bytes`` (the points as float64).
+    """
+    import numpy as np
+    from sklearn.metrics import mean_squared_error, r2_score
+    from sklearn.model_selection import train_test_split
+
+    from rmr_sklearn._cli._output import print_table, progress
+    from rmr_sklearn._cli._steps import read, regressor
+
+    if args is None:
+        argv = list(argv or [])
+        argv = argv if argv[:1] == ["demo"] else ["demo", *argv]
+        args = parser("demo").parse_args(argv)
+    if args.data:
+        points = read(args, args.data)
+        X, y, source = points.X, points.z, args.data
+    else:
+        from rmr_sklearn.datasets import load_jacksboro_dem
+
+        dem = load_jacksboro_dem()
+        X, y, source = dem.data, dem.target, "jacksboro DEM (USGS, via matplotlib)"
+    cloud_bytes = int(np.column_stack([X, y]).astype(np.float64).nbytes)
+    X = X.astype(np.float32) if args.float32 else X
+    X_train, X_test, y_train, y_test = train_test_split(
+        X, y, test_size=args.test_size, random_state=args.seed
+    )
+    model = regressor(args)
+    start = time.perf_counter()
+    with progress(len(y_train), args.quiet, "fit"):
+        model.fit(X_train, y_train)
+    fit_seconds = time.perf_counter() - start
+    y_pred = model.predict(X_test)
+    results = {
+        "rmse": float(np.sqrt(mean_squared_error(y_test, y_pred))),
+        "r2": float(r2_score(y_test, y_pred)),
+        "fit_seconds": fit_seconds,
+        "model_bytes": len(pickle.dumps(model.compact())),
+        "cloud_bytes": cloud_bytes,
+    }
+    print_table(
+        [
+            ("data", f"{source}: {len(y)} points"),
+            ("train/test", f"{len(y_train)} / {len(y_test)} points"),
+            (
+                "model",
+                f"RMRegressor(n_components={args.n_components}, "
+                f"weight_scale={model.weight_scale_:.4g}, alpha={model.alpha_:.4g})",
+            ),
+            ("fit time", f"{fit_seconds:.2f} s"),
+            ("test RMSE", f"{results['rmse']:.4g} (same units as z)"),
+            ("test R^2", f"{results['r2']:.4f}"),
+            (
+                "model size",
+                f"{results['model_bytes'] / 1024:.1f} KiB pickled (compact), "
+                f"against {cloud_bytes / 2**20:.2f} MiB for the point cloud "
+                f"({cloud_bytes / results['model_bytes']:.0f}x smaller)",
+            ),
+        ]
+    )
+    return results

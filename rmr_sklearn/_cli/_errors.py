@@ -1,0 +1,73 @@
+"""Which exceptions are the user's to fix, and how the command words them."""
+
+import os
+import sys
+
+
+class UsageError(Exception):
+    """A mistake in the command line, found by argparse or by a command."""
+
+    def __init__(self, message, prog=None):
+        super().__init__(message)
+        self.prog = prog
+
+
+def _raised_in(*packages):
+    """Whether an exception was raised by the code of ``packages`` (the
+    innermost frame of its traceback is theirs)."""
+
+    def test(exc):
+        tb = exc.__traceback__
+        while tb is not None and tb.tb_next is not None:
+            tb = tb.tb_next
+        module = "" if tb is None else tb.tb_frame.f_globals.get("__name__", "")
+        return module.split(".", 1)[0] in packages
+
+    return test
+
+
+def _any(exc):
+    return True
+
+
+def _install_hint(exc):
+    # Raised by our code to say what to install; an import statement that
+    # fails (a bug) sets ``name``.
+    return exc.name is None and _raised_in("rmr_sklearn")(exc)
+
+
+# Which exceptions are the user's to fix (exit status 2, one line on stderr),
+# by type and by who raised them. Anything else, such as a ValueError raised
+# inside numpy, is a bug and keeps its traceback (exit status 1).
+_USER_ERRORS = (
+    (UsageError, _any),  # the command line
+    (OSError, _any),  # a missing, unreadable or unwritable file or folder
+    # bad data or parameters, as our readers, estimators and model loader and
+    # scikit-learn's validation of the estimators' parameters word them
+    (ValueError, _raised_in("rmr_sklearn", "sklearn")),
+    (ImportError, _install_hint),  # an optional package our code needs
+)
+
+# The Python API's words in our messages, and the command's for them.
+_OPTION_WORDS = {
+    "drop_nan=True": "--drop-nan",
+    "columns=(x, y, z)": "--columns X Y Z",
+}
+
+
+def user_error(exc):
+    """The one-line message of a user error, or None for a bug."""
+    if not any(isinstance(exc, kind) and ours(exc) for kind, ours in _USER_ERRORS):
+        return None
+    if isinstance(exc, OSError) and exc.strerror and exc.filename:
+        message = f"{exc.strerror}: {os.fspath(exc.filename)!r}"
+    else:
+        message = str(exc)
+    for words, option in _OPTION_WORDS.items():
+        message = message.replace(words, option)
+    return " ".join(message.split()) or type(exc).__name__
+
+
+def show_warning(message, category, filename, lineno, file=None, line=None):
+    """Show a warning as one line, ``rmr: warning: ...``."""
+    print(f"rmr: warning: {' '.join(str(message).split())}", file=sys.stderr)

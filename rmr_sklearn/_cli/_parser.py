@@ -1,0 +1,394 @@
+"""The ``rmr`` command line: its commands and their options.
+
+Only the options of the command being run are declared, so that
+``rmr --version``, ``rmr --help`` and the commands that need no estimator
+defaults do not import scikit-learn to fill in ``fit``'s.
+"""
+
+import argparse
+import math
+from functools import cache
+
+from rmr_sklearn import __version__
+from rmr_sklearn._cli._errors import UsageError
+
+# The options that rmr takes without a command; any other leading option
+# starts the demo's options.
+TOP_LEVEL_OPTIONS = ("-h", "--help", "--version")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, with its errors raised as one-line UsageErrors."""
+
+    def error(self, message):
+        raise UsageError(f"{message} (see {self.prog} --help)", prog=self.prog)
+
+
+class Formatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Every option's help ends with its default; where that is None, the help
+    says in words what happens then, as "(default: ...)"."""
+
+    def _get_help_string(self, action):
+        if action.default is None and "(default: " in (action.help or ""):
+            return action.help
+        return super()._get_help_string(action)
+
+
+def parser(command=None):
+    """The ``rmr`` argument parser.
+
+    Parameters
+    ----------
+    command : str, default=None
+        Declare the options of this command only (the others are listed, with
+        their help, but take no options); None declares every command's.
+
+    Returns
+    -------
+    parser : argparse.ArgumentParser
+        Its ``parse_args`` sets ``command``, the command's name, and ``prog``,
+        ``"rmr COMMAND"``.
+    """
+    top = _Parser(
+        prog="rmr",
+        description="Random mapping terrain models from point clouds: fit one on a "
+        "point file, save it, and predict, grid or describe it.",
+        epilog="With no command, rmr runs the demo. 'rmr COMMAND --help' shows a "
+        "command's options.",
+        formatter_class=Formatter,
+    )
+    top.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    commands = top.add_subparsers(
+        title="commands", metavar="COMMAND", required=True, parser_class=_Parser
+    )
+    for name, (help, description, declare) in _COMMANDS.items():
+        sub = commands.add_parser(
+            name, help=help, description=description, formatter_class=Formatter
+        )
+        sub.set_defaults(command=name, prog=f"rmr {name}")
+        if command in (None, name):
+            declare(sub)
+    return top
+
+
+# -- values -------------------------------------------------------------------
+
+
+def _number(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite; got {text!r}")
+    return value
+
+
+def _positive(text):
+    value = _number(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number; got {text!r}")
+    return value
+
+
+def _positive_or_auto(text):
+    return text if text == "auto" else _positive(text)
+
+
+def _non_negative_or_auto(text):
+    if text == "auto":
+        return text
+    value = _number(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be 0 or more; got {text!r}")
+    return value
+
+
+def _fraction(text):
+    value = _number(text)
+    if not 0 < value < 1:
+        raise argparse.ArgumentTypeError(
+            f"must be a fraction strictly between 0 and 1; got {text!r}"
+        )
+    return value
+
+
+def _column(text):
+    return int(text) if text.isdigit() else text
+
+
+@cache
+def _defaults():
+    """RMRegressor's default parameters."""
+    from rmr_sklearn._regressor import RMRegressor
+
+    return RMRegressor().get_params()
+
+
+def _choices(name):
+    """The string values an estimator's mapping or engine parameter ``name``
+    accepts."""
+    from rmr_sklearn._base import ENGINE_PARAMETER_CONSTRAINTS
+    from rmr_sklearn._compat import StrOptions
+    from rmr_sklearn._mapping import MAPPING_PARAMETER_CONSTRAINTS
+
+    constraints = {**MAPPING_PARAMETER_CONSTRAINTS, **ENGINE_PARAMETER_CONSTRAINTS}
+    for constraint in constraints[name]:
+        if isinstance(constraint, StrOptions):
+            return sorted(constraint.options)
+    raise KeyError(name)
+
+
+# -- options that several commands share -------------------------------------
+
+_REQUIRED = {"required": True, "default": argparse.SUPPRESS}
+
+
+def _reading(sub):
+    sub.add_argument(
+        "--columns",
+        nargs=3,
+        metavar=("X", "Y", "Z"),
+        type=_column,
+        help="for text point files: the x, y and z columns, as 0-based "
+        "positions or header names (default: the columns a header names x, "
+        "y and z, else the first three)",
+    )
+    sub.add_argument(
+        "--drop-nan",
+        action="store_true",
+        help="drop points with a NaN or missing x, y or z instead of refusing the file",
+    )
+
+
+def _threads(sub):
+    sub.add_argument(
+        "--n-jobs",
+        metavar="N",
+        type=int,
+        default=-1,
+        help="threads to use (-1: all cores)",
+    )
+
+
+def _model_options(sub):
+    defaults = _defaults()
+    sub.add_argument(
+        "--n-components",
+        metavar="M",
+        type=int,
+        default=defaults["n_components"],
+        help="mapping dimension M (the model holds about M numbers, its "
+        "statistics M**2)",
+    )
+    sub.add_argument(
+        "--weight-scale",
+        metavar="SCALE",
+        type=_positive_or_auto,
+        default=defaults["weight_scale"],
+        help="spread of the random weights, relative to standardised "
+        "coordinates; 'auto' chooses it from the data",
+    )
+    sub.add_argument(
+        "--alpha",
+        type=_non_negative_or_auto,
+        default=defaults["alpha"],
+        help="ridge penalty; 'auto' chooses it by cross-validation",
+    )
+
+
+def _quiet(sub, what):
+    sub.add_argument("-q", "--quiet", action="store_true", help=f"print no {what}")
+
+
+# -- each command's options ----------------------------------------------------
+
+
+def _fit_options(fit):
+    defaults = _defaults()
+    fit.add_argument("points", help="the point file")
+    fit.add_argument(
+        "-o",
+        "--output",
+        metavar="MODEL",
+        help="the model file to write: .skops, .pkl or .pickle (required)",
+        **_REQUIRED,
+    )
+    _reading(fit)
+    _model_options(fit)
+    fit.add_argument(
+        "--activation",
+        choices=_choices("activation"),
+        default=defaults["activation"],
+        help="activation of the mapping",
+    )
+    fit.add_argument(
+        "--weight-distribution",
+        choices=_choices("weight_distribution"),
+        default=defaults["weight_distribution"],
+        help="distribution of the random weights",
+    )
+    fit.add_argument(
+        "--algorithm",
+        choices=_choices("algorithm"),
+        default=defaults["algorithm"],
+        help="how the statistics are summed: row blocks ('direct'), non-uniform "
+        "FFTs ('nufft', needs finufft), or whichever is faster ('auto')",
+    )
+    _threads(fit)
+    fit.add_argument(
+        "--seed",
+        "--random-state",
+        dest="seed",
+        type=int,
+        default=0,
+        help="seed of the random mapping",
+    )
+    fit.add_argument(
+        "--float32",
+        action="store_true",
+        help="map the coordinates in float32 (faster; float32 holds about 7 "
+        "significant digits, so large projected coordinates lose precision)",
+    )
+    fit.add_argument(
+        "--compact",
+        action="store_true",
+        help="save the model without its statistics: a much smaller file, but "
+        "no --std and no continued fit",
+    )
+    _quiet(fit, "progress bar and no summary")
+
+
+def _predict_options(predict):
+    predict.add_argument("model", help="the model file")
+    predict.add_argument("points", help="the point file (its z is used for the RMSE)")
+    predict.add_argument(
+        "-o",
+        "--output",
+        metavar="OUT",
+        help="the file to write: .xyz or .txt (spaces), .csv (commas) or .npy "
+        "(required)",
+        **_REQUIRED,
+    )
+    predict.add_argument(
+        "--std",
+        action="store_true",
+        help="also write the predictive standard deviation (needs a model saved "
+        "without --compact; costs about a fit)",
+    )
+    _reading(predict)
+    _threads(predict)
+    _quiet(predict, "summary")
+
+
+def _grid_options(grid):
+    grid.add_argument("model", help="the model file")
+    grid.add_argument(
+        "-o",
+        "--output",
+        metavar="OUT",
+        help="the raster to write: .tif, .tiff, .asc, .npy or .png (required)",
+        **_REQUIRED,
+    )
+    grid.add_argument(
+        "--spacing",
+        metavar="S",
+        type=_positive,
+        help="distance between cell centres, in the points' units (required)",
+        **_REQUIRED,
+    )
+    grid.add_argument(
+        "--region",
+        nargs=4,
+        type=_number,
+        metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
+        help="the region to grid (default: the training points' bounding box, "
+        "the model's domain_)",
+    )
+    grid.add_argument(
+        "--mask-distance",
+        metavar="D",
+        type=_positive,
+        help="leave cells farther than this from every training point empty "
+        "(NaN, nodata) (default: no mask)",
+    )
+    grid.add_argument(
+        "--std",
+        action="store_true",
+        help="also write the predictive standard deviation to OUT with '_std' "
+        "before the extension (needs a model saved without --compact; costs "
+        "about a fit)",
+    )
+    _threads(grid)
+    _quiet(grid, "summary")
+
+
+def _info_options(info):
+    info.add_argument("model", help="the model file")
+
+
+def _demo_options(demo):
+    demo.add_argument(
+        "--data",
+        metavar="POINTS",
+        help="a point file to use (default: the jacksboro DEM)",
+    )
+    _reading(demo)
+    _model_options(demo)
+    demo.add_argument(
+        "--test-size",
+        metavar="FRACTION",
+        type=_fraction,
+        default=0.3,
+        help="share of the points held out to test on",
+    )
+    demo.add_argument(
+        "--float32", action="store_true", help="map the coordinates in float32"
+    )
+    _threads(demo)
+    demo.add_argument(
+        "--seed", type=int, default=0, help="seed of the split and the mapping"
+    )
+    _quiet(demo, "progress bar")
+
+
+# Each command: its one-line help, its description and its options.
+_COMMANDS = {
+    "fit": (
+        "fit a model on a point file and save it",
+        "Fit RMRegressor on the points of an x y z text file (.xyz, .txt, .csv), "
+        "a LAS or LAZ file or a PLY file, print a summary and save the model "
+        "(.skops: skops' secure format; .pkl, .pickle: a pickle).",
+        _fit_options,
+    ),
+    "predict": (
+        "predict at the points of a file",
+        "Predict with a saved model at the x, y of a point file and write "
+        "'x y z_pred [z_std]' (a text table, '#' header line) or an (n, 3 or 4) "
+        ".npy array.",
+        _predict_options,
+    ),
+    "grid": (
+        "predict on a grid and write a raster",
+        "Predict with a saved model at the centres of a grid of cells of the "
+        "given spacing over a region (the centres run from XMIN and YMIN up to "
+        "XMAX and YMAX) and write it as a GeoTIFF (.tif, .tiff, with the CRS of "
+        "the fitted points when known), an ESRI ASCII grid (.asc), a numpy array "
+        "(.npy, rows along y from YMIN) or a hillshaded PNG (.png).",
+        _grid_options,
+    ),
+    "info": (
+        "describe a saved model",
+        "Print what a saved model is: its class, mapping, penalty, weight scale, "
+        "domain, training points, whether it is compact, and its file's size.",
+        _info_options,
+    ),
+    "demo": (
+        "fit the jacksboro DEM and report the accuracy",
+        "Fit RMRegressor on a random share of the cells of the jacksboro DEM "
+        "that matplotlib ships (or of the points of --data) and print the test "
+        "RMSE, R^2, the fit time and the compact model's size against the point "
+        "cloud's.",
+        _demo_options,
+    ),
+}

@@ -7,7 +7,7 @@ from argparse import _SubParsersAction
 import numpy as np
 import pytest
 
-from rmr_sklearn import RMRegressor, __version__
+from rmr_sklearn import RMRegressor, RMRegressorCV, __version__
 from rmr_sklearn._cli import _commands, _output, _parser, demo, main
 from rmr_sklearn.io import load_model, read_points, save_model
 
@@ -119,6 +119,28 @@ def test_info(fitted, capsys):
     status, out, _ = _run(capsys, "info", models["compact.pkl"])
     assert status == 0
     assert "compact" in out and "pickle" in out and "2000 from" in out
+
+
+@pytest.mark.parametrize(
+    "model, weight_scale",
+    [
+        (
+            RMRegressor(n_components=(20, 40), weight_scale=(1.0, 4.0), alpha=1.0),
+            "(1, 4)",
+        ),
+        (RMRegressorCV(n_components=[(20, 40)], alphas=[1.0], cv=3), "("),
+    ],
+    ids=["RMRegressor", "RMRegressorCV"],
+)
+def test_info_on_a_multi_scale_model(tmp_path, capsys, model, weight_scale):
+    pytest.importorskip("skops")
+    model.fit(*_terrain(300))
+    save_model(model, tmp_path / "m.skops")
+    status, out, err = _run(capsys, "info", tmp_path / "m.skops")
+    assert status == 0, err
+    assert "n_components:        60 in blocks (20, 40)" in out
+    assert f"weight_scale_:       {weight_scale}" in out
+    assert "alpha_:              1\n" in out
 
 
 @pytest.mark.parametrize("suffix", [".xyz", ".csv", ".npy"])

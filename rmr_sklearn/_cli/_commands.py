@@ -223,15 +223,18 @@ def _info(args):
     if source.get("path"):
         training += f" from {source['path']} ({source['format']})"
     file_size = size(os.path.getsize(args.model))
+    n_components = str(mapping.weights_.shape[0])
+    if np.ndim(mapping.n_components):  # a multi-scale mapping
+        n_components += f" in blocks {_readable(mapping.n_components)}"
     print_table(
         [
             ("model", name),
             ("file", f"{args.model} ({fmt}, {file_size})"),
-            ("n_components", str(mapping.weights_.shape[0])),
+            ("n_components", n_components),
             ("activation", str(mapping.activation)),
             ("weight_distribution", str(mapping.weight_distribution)),
-            ("alpha_", _number_or_na(getattr(model, "alpha_", None))),
-            ("weight_scale_", _number_or_na(getattr(model, "weight_scale_", None))),
+            ("alpha_", _readable(getattr(model, "alpha_", None))),
+            ("weight_scale_", _readable(getattr(model, "weight_scale_", None))),
             ("domain_", domain),
             ("training points", training),
             ("crs", source.get("crs") or "unknown"),
@@ -240,8 +243,14 @@ def _info(args):
     )
 
 
-def _number_or_na(value):
-    return "n/a" if value is None else f"{value:.6g}"
+def _readable(value):
+    """A number to 6 digits, a tuple of them (one per block of a multi-scale
+    mapping, or per target) as ``(a, b)``, or n/a for None."""
+    if value is None:
+        return "n/a"
+    if np.ndim(value):
+        return f"({', '.join(f'{v:.6g}' for v in np.ravel(value))})"
+    return f"{value:.6g}"
 
 
 def _suffixed(path, tail):

@@ -1,5 +1,6 @@
 import os
 import pickle
+import shutil
 import subprocess
 import sys
 from argparse import _SubParsersAction
@@ -53,6 +54,17 @@ def _run(capsys, *argv):
     status = main([str(arg) for arg in argv])
     out, err = capsys.readouterr()
     return status, out, err
+
+
+def _rmr(*argv):
+    """The installed ``rmr`` command, run in a new process (this one's
+    environment, so its PYTHONPATH too)."""
+    rmr = shutil.which("rmr", path=os.path.dirname(sys.executable))
+    if rmr is None:
+        pytest.skip("no rmr command installed beside this Python")
+    return subprocess.run(
+        [rmr, *map(str, argv)], capture_output=True, text=True, timeout=300
+    )
 
 
 def _assert_user_error(capsys, argv, *words):
@@ -116,7 +128,7 @@ def test_info(fitted, capsys):
         "KiB",
     ):
         assert word in out, word
-    status, out, _ = _run(capsys, "info", models["compact.pkl"])
+    status, out, _ = _run(capsys, "info", models["compact.pkl"], "--allow-pickle")
     assert status == 0
     assert "compact" in out and "pickle" in out and "2000 from" in out
 
@@ -170,7 +182,13 @@ def test_predict_writes_predictions_and_std(fitted, tmp_path, capsys, suffix):
 def test_predict_without_std_from_a_compact_model(fitted, tmp_path, capsys):
     points, models = fitted
     status, _, _ = _run(
-        capsys, "predict", models["compact.pkl"], points, "-o", tmp_path / "p.txt"
+        capsys,
+        "predict",
+        models["compact.pkl"],
+        points,
+        "-o",
+        tmp_path / "p.txt",
+        "--allow-pickle",
     )
     assert status == 0
     assert np.loadtxt(tmp_path / "p.txt").shape == (2000, 3)
@@ -200,7 +218,13 @@ def test_grid_to_every_format(fitted, tmp_path, capsys):
     assert header[0].startswith("ncols") and header[4] == "cellsize 25.0"
 
     status, _, _ = _run(
-        capsys, "grid", models["compact.pkl"], *common, "-o", tmp_path / "g.tif"
+        capsys,
+        "grid",
+        models["compact.pkl"],
+        *common,
+        "-o",
+        tmp_path / "g.tif",
+        "--allow-pickle",
     )
     assert status == 0
     north_up = tifffile.imread(tmp_path / "g.tif")
@@ -233,6 +257,7 @@ def test_a_grid_outside_the_domain_warns_on_one_line(fitted, tmp_path, capsys):
         capsys,
         "grid",
         models["compact.pkl"],
+        "--allow-pickle",
         "--spacing",
         100,
         "--region",
@@ -378,6 +403,63 @@ def test_load_model_errors(tmp_path):
         load_model(tmp_path / "dict.skops")
 
 
+# -- pickles --------------------------------------------------------------------
+
+
+class _Payload:
+    """What an attacker's pickle does when it is loaded: here, create a file."""
+
+    def __init__(self, path):
+        self.path = str(path)
+
+    def __reduce__(self):
+        return (open, (self.path, "w"))
+
+
+def test_a_pickle_is_loaded_only_with_allow_pickle(fitted, tmp_path, capsys):
+    points, models = fitted
+    compact = models["compact.pkl"]
+    for argv in (
+        ["info", compact],
+        ["predict", compact, points, "-o", tmp_path / "p.xyz"],
+        ["grid", compact, "--spacing", 50, "-o", tmp_path / "g.npy"],
+    ):
+        _assert_user_error(
+            capsys, argv, "is a pickle", "runs code", "--allow-pickle", ".skops"
+        )
+        status, _, err = _run(capsys, *argv, "--allow-pickle")
+        assert status == 0, err
+
+
+def test_a_malicious_pickle_does_not_run_without_allow_pickle(tmp_path, capsys):
+    ran = tmp_path / "the_payload_ran"
+    evil = tmp_path / "someone_else.pkl"
+    evil.write_bytes(pickle.dumps(_Payload(ran)))
+    points = _write_xyz(tmp_path / "cloud.xyz", n=20)
+    result = _rmr("info", evil)
+    assert result.returncode == 2, result.stderr
+    (line,) = result.stderr.splitlines()
+    assert "runs code from the file" in line and "--allow-pickle" in line
+    for argv in (
+        ["predict", evil, points, "-o", tmp_path / "p.xyz"],
+        ["grid", evil, "--spacing", 10, "-o", tmp_path / "g.npy"],
+    ):
+        _assert_user_error(capsys, argv, "--allow-pickle")
+    assert not ran.exists()
+    # The flag is what kept it from running.
+    _assert_user_error(capsys, ["info", evil, "--allow-pickle"], "TextIOWrapper")
+    assert ran.exists()
+
+
+def test_help_of_the_commands_that_load_a_model_warns_about_pickles(capsys):
+    for command in ("predict", "grid", "info"):
+        with pytest.raises(SystemExit):
+            main([command, "--help"])
+        text = " ".join(capsys.readouterr().out.split())
+        assert "--allow-pickle" in text and "runs code from the file" in text
+        assert ".skops files, skops' safe format, load without it" in text
+
+
 # -- user errors: one line on stderr, status 2 ----------------------------------
 
 
@@ -515,7 +597,9 @@ def test_a_compact_model_asked_for_std(fitted, tmp_path, capsys):
         ["grid", compact, "--spacing", 10, "--std", "-o", tmp_path / "g.npy"],
         ["predict", compact, points, "--std", "-o", tmp_path / "p.xyz"],
     ):
-        _assert_user_error(capsys, argv, "compact model", "--std", "--compact")
+        _assert_user_error(
+            capsys, [*argv, "--allow-pickle"], "compact model", "--std", "--compact"
+        )
 
 
 def test_user_errors_about_model_files(fitted, tmp_path, capsys):
@@ -523,18 +607,19 @@ def test_user_errors_about_model_files(fitted, tmp_path, capsys):
     (tmp_path / "text.skops").write_text("hello\n")
     _assert_user_error(capsys, ["info", tmp_path / "text.skops"], "not a skops model")
     (tmp_path / "text.pkl").write_text("hello\n")
-    _assert_user_error(capsys, ["info", tmp_path / "text.pkl"], "not a readable pickle")
+    info = ["info", "--allow-pickle"]
+    _assert_user_error(capsys, [*info, tmp_path / "text.pkl"], "not a readable pickle")
     with open(tmp_path / "dict.pkl", "wb") as f:
         pickle.dump({"coef_": 1}, f)
-    _assert_user_error(capsys, ["info", tmp_path / "dict.pkl"], "holds a dict")
+    _assert_user_error(capsys, [*info, tmp_path / "dict.pkl"], "holds a dict")
     from sklearn.linear_model import Ridge
 
     save_model(Ridge(), tmp_path / "ridge.pkl")
     _assert_user_error(
-        capsys, ["info", tmp_path / "ridge.pkl"], "holds a Ridge", "rmr_sklearn"
+        capsys, [*info, tmp_path / "ridge.pkl"], "holds a Ridge", "rmr_sklearn"
     )
     save_model(RMRegressor(), tmp_path / "unfitted.pkl")
-    _assert_user_error(capsys, ["info", tmp_path / "unfitted.pkl"], "unfitted")
+    _assert_user_error(capsys, [*info, tmp_path / "unfitted.pkl"], "unfitted")
     _assert_user_error(capsys, ["info", tmp_path / "none.skops"], "No model file")
     _assert_user_error(capsys, ["info", points], "'.xyz'", "a model file")
     _assert_user_error(

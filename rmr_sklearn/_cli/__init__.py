@@ -13,7 +13,9 @@ predict, grid and describe them.
 with :func:`rmr_sklearn.io.save_model` (``.skops``, or ``.pkl``); ``rmr fit``
 records what it read in the plain attribute ``point_cloud_`` of the model, a
 dict of the file's ``path``, ``format``, ``crs``, ``n_points`` and
-``n_dropped``, from which ``rmr grid`` takes the GeoTIFF's CRS.
+``n_dropped``, from which ``rmr grid`` takes the GeoTIFF's CRS. The commands
+that load a model load a pickle only with ``--allow-pickle``: loading one runs
+code from the file.
 
 A user error (a missing file, bad data, a bad option) is one line on stderr
 and exit status 2; which exceptions are user errors is said in one place,

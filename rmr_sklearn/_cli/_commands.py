@@ -80,7 +80,7 @@ def _fit(args):
 def _predict(args):
     check_suffix(args.output, _TABLE_SUFFIXES, "the output file")
     check_folder(args.output)
-    model = load(args.model)
+    model = load(args.model, allow_pickle=args.allow_pickle)
     if args.std:
         check_std(model, args.model)
     set_threads(model, args.n_jobs)
@@ -153,7 +153,7 @@ def _region(args, model):
 def _grid(args):
     check_suffix(args.output, _GRID_SUFFIXES, "the raster")
     check_folder(args.output)
-    model = load(args.model)
+    model = load(args.model, allow_pickle=args.allow_pickle)
     if getattr(model, "n_features_in_", None) != 2:
         raise UsageError(
             f"{args.model} holds a model of {model.n_features_in_} input columns; "
@@ -201,7 +201,7 @@ def _grid(args):
 
 
 def _info(args):
-    model = load(args.model)
+    model = load(args.model, allow_pickle=args.allow_pickle)
     name = type(model).__name__
     mapping = model.mapping_
     source = getattr(model, "point_cloud_", None) or {}

@@ -197,6 +197,20 @@ def _model_options(sub):
     )
 
 
+def _model_file(sub):
+    sub.add_argument(
+        "model",
+        help="the model file: .skops, or .pkl or .pickle with --allow-pickle",
+    )
+    sub.add_argument(
+        "--allow-pickle",
+        action="store_true",
+        help="load a pickled model (.pkl, .pickle). Loading a pickle runs code "
+        "from the file: pass this only for a file you trust; .skops files, "
+        "skops' safe format, load without it",
+    )
+
+
 def _quiet(sub, what):
     sub.add_argument("-q", "--quiet", action="store_true", help=f"print no {what}")
 
@@ -260,7 +274,7 @@ def _fit_options(fit):
 
 
 def _predict_options(predict):
-    predict.add_argument("model", help="the model file")
+    _model_file(predict)
     predict.add_argument("points", help="the point file (its z is used for the RMSE)")
     predict.add_argument(
         "-o",
@@ -282,7 +296,7 @@ def _predict_options(predict):
 
 
 def _grid_options(grid):
-    grid.add_argument("model", help="the model file")
+    _model_file(grid)
     grid.add_argument(
         "-o",
         "--output",
@@ -324,7 +338,7 @@ def _grid_options(grid):
 
 
 def _info_options(info):
-    info.add_argument("model", help="the model file")
+    _model_file(info)
 
 
 def _demo_options(demo):
@@ -358,7 +372,8 @@ _COMMANDS = {
         "fit a model on a point file and save it",
         "Fit RMRegressor on the points of an x y z text file (.xyz, .txt, .csv), "
         "a LAS or LAZ file or a PLY file, print a summary and save the model "
-        "(.skops: skops' secure format; .pkl, .pickle: a pickle).",
+        "(.skops: skops' secure format; .pkl, .pickle: a pickle, which the "
+        "other commands load only with --allow-pickle).",
         _fit_options,
     ),
     "predict": (

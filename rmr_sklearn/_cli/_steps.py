@@ -9,6 +9,7 @@ from rmr_sklearn._regressor import RMRegressor
 from rmr_sklearn.io import load_model, read_points
 
 MODEL_SUFFIXES = (".skops", ".pkl", ".pickle")
+_PICKLE_SUFFIXES = (".pkl", ".pickle")
 _TEXT_POINT_SUFFIXES = (".xyz", ".txt", ".csv")
 
 
@@ -55,9 +56,16 @@ def read(args, path):
     return read_points(path, **kwargs)
 
 
-def load(path):
-    """A fitted rmr_sklearn model from a model file."""
+def load(path, *, allow_pickle):
+    """A fitted rmr_sklearn model from a model file; a pickle only when
+    ``allow_pickle`` (``--allow-pickle``)."""
     check_suffix(path, MODEL_SUFFIXES, "a model file")
+    if Path(path).suffix.lower() in _PICKLE_SUFFIXES and not allow_pickle:
+        raise UsageError(
+            f"{path} is a pickle, and loading a pickle runs code from the file; "
+            "pass --allow-pickle if you trust its source, or use a .skops model "
+            "(skops' safe format: rmr fit POINTS -o MODEL.skops)."
+        )
     model = load_model(path)
     if not isinstance(model, RMRBase):
         raise UsageError(

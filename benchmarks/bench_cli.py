@@ -40,7 +40,7 @@ from rmr_sklearn.datasets import make_terrain
 
 EXTENT = 10_000.0
 # What a command imports before it starts working.
-IMPORTS = "import rmr_sklearn._cli, skops.io, tifffile"
+IMPORTS = "import rmr_sklearn._cli._commands, skops.io, tifffile"
 # The Python calls the two commands make (imports are done once, outside).
 SCRIPT = """
 import numpy as np
@@ -82,6 +82,7 @@ def main_bench():
             "--seed",
             "0",
             "--quiet",
+            "--force",  # each repeat replaces the last one's model
         ]
         grid_argv = [
             "grid",
@@ -93,6 +94,7 @@ def main_bench():
             "-o",
             str(grid_path),
             "--quiet",
+            "--force",
         ]
 
         def command():

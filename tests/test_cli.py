@@ -1,3 +1,4 @@
+import errno
 import os
 import pickle
 import shutil
@@ -335,7 +336,7 @@ def test_progress_bar_on_a_terminal(tmp_path, capsys, monkeypatch):
     argv = ["fit", path, "-o", tmp_path / "m.pkl", *FAST, "--algorithm", "direct"]
     status, _, err = _run(capsys, *argv)
     assert status == 0 and "fit:" in err and "/2.00k" in err
-    status, out, err = _run(capsys, *argv, "--quiet")
+    status, out, err = _run(capsys, *argv, "--quiet", "--force")
     assert status == 0 and out == err == ""
 
 
@@ -401,6 +402,91 @@ def test_load_model_errors(tmp_path):
     save_model({"a": 1}, tmp_path / "dict.skops")
     with pytest.raises(ValueError, match="holds a dict, not a model"):
         load_model(tmp_path / "dict.skops")
+
+
+# -- outputs: never an input, never replaced without --force --------------------
+
+
+def test_an_output_that_is_an_input_is_refused(fitted, tmp_path, capsys):
+    points, models = fitted
+    model = models["full.skops"]
+    survey = tmp_path / "survey.xyz"
+    survey.write_bytes(points.read_bytes())
+    # The reported bug, through the installed command: predictions over the
+    # survey's own z values.
+    result = _rmr("predict", model, survey, "-o", survey)
+    assert result.returncode == 2, result.stderr
+    (line,) = result.stderr.splitlines()
+    assert "is the input" in line and "choose another output" in line
+    links = {}
+    for name, target in [("survey.npy", survey), ("model.npy", model),
+                         ("model.pkl", survey), ("g_std.npy", model)]:  # fmt: skip
+        links[name] = tmp_path / name
+        links[name].symlink_to(target)
+    for argv in (
+        ["predict", model, survey, "-o", survey, "--force"],
+        ["predict", model, survey, "-o", tmp_path / "." / "survey.xyz"],
+        ["predict", model, survey, "-o", links["survey.npy"], "--force"],
+        ["predict", model, survey, "-o", links["model.npy"], "--force"],
+        ["fit", survey, "-o", links["model.pkl"], "--force"],
+        ["grid", model, "--spacing", 100, "-o", links["model.npy"], "--force"],
+        ["grid", model, "--spacing", 100, "--std", "-o", tmp_path / "g.npy"],
+    ):
+        line = _assert_user_error(capsys, argv, "is the input")
+    assert "g_std.npy" in line
+    assert survey.read_bytes() == points.read_bytes()
+    assert load_model(model).n_features_in_ == 2
+    assert not (tmp_path / "g.npy").exists()
+
+
+def test_an_existing_output_is_replaced_only_with_force(fitted, tmp_path, capsys):
+    points, models = fitted
+    model = models["full.skops"]
+    table = tmp_path / "p.csv"
+    table.write_text("keep me\n")
+    result = _rmr("predict", model, points, "-o", table)
+    assert result.returncode == 2, result.stderr
+    (line,) = result.stderr.splitlines()
+    assert "p.csv' exists; pass --force to replace it" in line
+    assert table.read_text() == "keep me\n"
+    status, _, err = _run(capsys, "predict", model, points, "-o", table, "--force")
+    assert status == 0, err
+    assert table.read_text().startswith("# x,y,z_pred")
+
+    saved = tmp_path / "m.skops"
+    saved.write_text("keep me\n")
+    fit = ["fit", points, "-o", saved, *FAST, "-q"]
+    _assert_user_error(capsys, fit, "m.skops' exists", "--force")
+    assert saved.read_text() == "keep me\n"
+    assert _run(capsys, *fit, "--force")[0] == 0
+    assert load_model(saved).n_features_in_ == 2
+
+    # rmr grid --std writes OUT_std beside OUT: it asks before replacing either.
+    (tmp_path / "g_std.npy").write_text("keep me\n")
+    grid = ["grid", model, "--spacing", 100, "--std", "-o", tmp_path / "g.npy"]
+    _assert_user_error(capsys, grid, "g_std.npy' exists", "--force")
+    assert not (tmp_path / "g.npy").exists()
+    assert (tmp_path / "g_std.npy").read_text() == "keep me\n"
+    assert _run(capsys, *grid, "--force")[0] == 0
+    assert np.load(tmp_path / "g_std.npy").shape == np.load(tmp_path / "g.npy").shape
+
+
+def test_a_failed_write_keeps_the_file_it_was_to_replace(
+    fitted, tmp_path, capsys, monkeypatch
+):
+    points, models = fitted
+    table = tmp_path / "p.xyz"
+    table.write_text("keep me\n")
+
+    def full_disk(file, *args, **kwargs):
+        file.write("half")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(np, "savetxt", full_disk)
+    argv = ["predict", models["full.skops"], points, "-o", table, "--force"]
+    _assert_user_error(capsys, argv, "No space left on device")
+    assert table.read_text() == "keep me\n"
+    assert os.listdir(tmp_path) == ["p.xyz"]
 
 
 # -- pickles --------------------------------------------------------------------

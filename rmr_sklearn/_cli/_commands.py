@@ -13,7 +13,7 @@ from rmr_sklearn._cli._errors import UsageError
 from rmr_sklearn._cli._output import print_table, progress, size
 from rmr_sklearn._cli._steps import (
     MODEL_SUFFIXES,
-    check_folder,
+    check_outputs,
     check_std,
     check_suffix,
     is_compact,
@@ -23,6 +23,7 @@ from rmr_sklearn._cli._steps import (
     set_threads,
 )
 from rmr_sklearn.io import save_model, write_grid, write_npy
+from rmr_sklearn.io._safe import atomic_write
 
 _GRID_SUFFIXES = (".tif", ".tiff", ".asc", ".npy", ".png")
 _TABLE_SUFFIXES = (".xyz", ".txt", ".csv", ".npy")
@@ -32,7 +33,7 @@ _MAX_GRID_CELLS = 100_000_000
 
 def _fit(args):
     check_suffix(args.output, MODEL_SUFFIXES, "the model file")
-    check_folder(args.output)
+    check_outputs([args.output], [args.points], force=args.force)
     if Path(args.output).suffix.lower() == ".skops" and not find_spec("skops"):
         # Before the fit, which would otherwise be lost at the save.
         raise ImportError(
@@ -79,7 +80,7 @@ def _fit(args):
 
 def _predict(args):
     check_suffix(args.output, _TABLE_SUFFIXES, "the output file")
-    check_folder(args.output)
+    check_outputs([args.output], [args.model, args.points], force=args.force)
     model = load(args.model, allow_pickle=args.allow_pickle)
     if args.std:
         check_std(model, args.model)
@@ -94,20 +95,7 @@ def _predict(args):
     if args.std:
         columns.append(z_std)
         names.append("z_std")
-    table = np.column_stack(columns)
-    suffix = Path(args.output).suffix.lower()
-    if suffix == ".npy":
-        write_npy(args.output, table)
-    else:
-        sep = "," if suffix == ".csv" else " "
-        np.savetxt(
-            args.output,
-            table,
-            fmt=["%.12g", "%.12g"] + ["%.10g"] * (len(names) - 2),
-            delimiter=sep,
-            header=sep.join(names),
-            comments="# ",
-        )
+    _write_table(args.output, np.column_stack(columns), names)
     if args.quiet:
         return
     rmse = float(np.sqrt(np.mean((z_pred - points.z) ** 2)))
@@ -120,6 +108,25 @@ def _predict(args):
         rows.append(("mean std", f"{float(np.mean(z_std)):.4g}"))
     rows.append(("written", f"{args.output} ({' '.join(names)})"))
     print_table(rows)
+
+
+def _write_table(path, table, names):
+    """``table`` as a text table with a ``#`` header line of ``names``, or as
+    ``.npy``."""
+    suffix = Path(path).suffix.lower()
+    if suffix == ".npy":
+        write_npy(path, table)
+        return
+    sep = "," if suffix == ".csv" else " "
+    with atomic_write(path, "w") as f:
+        np.savetxt(
+            f,
+            table,
+            fmt=["%.12g", "%.12g"] + ["%.10g"] * (len(names) - 2),
+            delimiter=sep,
+            header=sep.join(names),
+            comments="# ",
+        )
 
 
 def _grid_axis(low, high, spacing, name):
@@ -152,7 +159,10 @@ def _region(args, model):
 
 def _grid(args):
     check_suffix(args.output, _GRID_SUFFIXES, "the raster")
-    check_folder(args.output)
+    outputs = [args.output]
+    if args.std:
+        outputs.append(_suffixed(args.output, "_std"))
+    check_outputs(outputs, [args.model], force=args.force)
     model = load(args.model, allow_pickle=args.allow_pickle)
     if getattr(model, "n_features_in_", None) != 2:
         raise UsageError(
@@ -176,16 +186,14 @@ def _grid(args):
         xs, ys, return_std=args.std, mask_distance=args.mask_distance
     )
     seconds = time.perf_counter() - start
-    grids = [(args.output, result[0] if args.std else result)]
-    if args.std:
-        grids.append((_suffixed(args.output, "_std"), result[1]))
+    grids = result if args.std else [result]
     crs = (getattr(model, "point_cloud_", None) or {}).get("crs")
     is_geotiff = Path(args.output).suffix.lower() in (".tif", ".tiff")
-    for path, values in grids:
+    for path, values in zip(outputs, grids, strict=True):
         write_grid(path, values, xs, ys, **({"crs": crs} if is_geotiff else {}))
     if args.quiet:
         return
-    values = grids[0][1]
+    values = grids[0]
     rows = [
         ("grid", f"{ys.size} x {xs.size} cells at spacing {args.spacing:.10g}"),
         ("region", f"x {xs[0]:.10g} to {xs[-1]:.10g}, y {ys[0]:.10g} to {ys[-1]:.10g}"),
@@ -196,7 +204,7 @@ def _grid(args):
         rows.append(("masked", f"{masked} of {values.size} cells"))
     if is_geotiff:
         rows.append(("crs", crs or "unknown (none in the point file)"))
-    rows.append(("written", ", ".join(str(path) for path, _ in grids)))
+    rows.append(("written", ", ".join(str(path) for path in outputs)))
     print_table(rows)
 
 

@@ -197,6 +197,22 @@ def _model_options(sub):
     )
 
 
+def _output(sub, metavar, what, replaced=None):
+    sub.add_argument(
+        "-o",
+        "--output",
+        metavar=metavar,
+        help=f"the {what} (required)",
+        **_REQUIRED,
+    )
+    sub.add_argument(
+        "--force",
+        action="store_true",
+        help=f"replace {replaced or metavar} if there is a file there already "
+        "(without this, rmr refuses to)",
+    )
+
+
 def _model_file(sub):
     sub.add_argument(
         "model",
@@ -221,13 +237,7 @@ def _quiet(sub, what):
 def _fit_options(fit):
     defaults = _defaults()
     fit.add_argument("points", help="the point file")
-    fit.add_argument(
-        "-o",
-        "--output",
-        metavar="MODEL",
-        help="the model file to write: .skops, .pkl or .pickle (required)",
-        **_REQUIRED,
-    )
+    _output(fit, "MODEL", "model file to write: .skops, .pkl or .pickle")
     _reading(fit)
     _model_options(fit)
     fit.add_argument(
@@ -276,13 +286,8 @@ def _fit_options(fit):
 def _predict_options(predict):
     _model_file(predict)
     predict.add_argument("points", help="the point file (its z is used for the RMSE)")
-    predict.add_argument(
-        "-o",
-        "--output",
-        metavar="OUT",
-        help="the file to write: .xyz or .txt (spaces), .csv (commas) or .npy "
-        "(required)",
-        **_REQUIRED,
+    _output(
+        predict, "OUT", "file to write: .xyz or .txt (spaces), .csv (commas) or .npy"
     )
     predict.add_argument(
         "--std",
@@ -297,12 +302,11 @@ def _predict_options(predict):
 
 def _grid_options(grid):
     _model_file(grid)
-    grid.add_argument(
-        "-o",
-        "--output",
-        metavar="OUT",
-        help="the raster to write: .tif, .tiff, .asc, .npy or .png (required)",
-        **_REQUIRED,
+    _output(
+        grid,
+        "OUT",
+        "raster to write: .tif, .tiff, .asc, .npy or .png",
+        replaced="OUT, and with --std OUT_std,",
     )
     grid.add_argument(
         "--spacing",

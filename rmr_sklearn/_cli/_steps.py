@@ -1,6 +1,7 @@
 """The steps that several commands take: checking paths, reading points,
 loading a model, building the regressor."""
 
+import os
 from pathlib import Path
 
 from rmr_sklearn._base import RMRBase
@@ -35,12 +36,33 @@ def check_suffix(path, suffixes, what):
         )
 
 
-def check_folder(path):
-    folder = Path(path).resolve().parent
-    if not folder.is_dir():
-        raise UsageError(
-            f"cannot write {str(path)!r}: there is no folder {str(folder)!r}."
-        )
+def check_outputs(outputs, inputs, *, force):
+    """Refuse, before any work, to write into a missing folder, over one of the
+    command's inputs, or over an existing file without ``force`` (``--force``)."""
+    for output in outputs:
+        folder = Path(output).resolve().parent
+        if not folder.is_dir():
+            raise UsageError(
+                f"cannot write {str(output)!r}: there is no folder {str(folder)!r}."
+            )
+        for source in inputs:
+            if _same_file(output, source):
+                raise UsageError(
+                    f"{str(output)!r} is the input {str(source)!r}: writing it "
+                    "would destroy what the command reads; choose another output."
+                )
+        if os.path.lexists(output) and not force:
+            raise UsageError(
+                f"{str(output)!r} exists; pass --force to replace it, or choose "
+                "another output."
+            )
+
+
+def _same_file(a, b):
+    try:
+        return os.path.samefile(a, b)  # also through links
+    except OSError:  # one of them is not there (yet)
+        return os.path.realpath(a) == os.path.realpath(b)
 
 
 def read(args, path):

@@ -688,7 +688,7 @@ def test_every_estimator_saves_and_loads_back(tmp_path, name, suffix, compact):
     np.testing.assert_array_equal(getattr(loaded, use)(X), getattr(model, use)(X))
 
 
-def test_the_trusted_classes_are_the_package_s_model_classes():
+def test_the_trusted_classes_hold_every_estimator_and_nothing_of_the_edges():
     import rmr_sklearn
 
     classes = set(model_classes())

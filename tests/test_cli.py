@@ -1,5 +1,7 @@
+import errno
 import os
 import pickle
+import shutil
 import subprocess
 import sys
 from argparse import _SubParsersAction
@@ -7,8 +9,8 @@ from argparse import _SubParsersAction
 import numpy as np
 import pytest
 
-from rmr_sklearn import RMRegressor, __version__, _cli
-from rmr_sklearn._cli import demo, main
+from rmr_sklearn import RMRegressor, RMRegressorCV, __version__
+from rmr_sklearn._cli import _commands, _output, _parser, demo, main
 from rmr_sklearn.io import load_model, read_points, save_model
 
 # Small and quick: the weight scale given, the penalty chosen.
@@ -53,6 +55,17 @@ def _run(capsys, *argv):
     status = main([str(arg) for arg in argv])
     out, err = capsys.readouterr()
     return status, out, err
+
+
+def _rmr(*argv):
+    """The installed ``rmr`` command, run in a new process (this one's
+    environment, so its PYTHONPATH too)."""
+    rmr = shutil.which("rmr", path=os.path.dirname(sys.executable))
+    if rmr is None:
+        pytest.skip("no rmr command installed beside this Python")
+    return subprocess.run(
+        [rmr, *map(str, argv)], capture_output=True, text=True, timeout=300
+    )
 
 
 def _assert_user_error(capsys, argv, *words):
@@ -116,9 +129,31 @@ def test_info(fitted, capsys):
         "KiB",
     ):
         assert word in out, word
-    status, out, _ = _run(capsys, "info", models["compact.pkl"])
+    status, out, _ = _run(capsys, "info", models["compact.pkl"], "--allow-pickle")
     assert status == 0
     assert "compact" in out and "pickle" in out and "2000 from" in out
+
+
+@pytest.mark.parametrize(
+    "model, weight_scale",
+    [
+        (
+            RMRegressor(n_components=(20, 40), weight_scale=(1.0, 4.0), alpha=1.0),
+            "(1, 4)",
+        ),
+        (RMRegressorCV(n_components=[(20, 40)], alphas=[1.0], cv=3), "("),
+    ],
+    ids=["RMRegressor", "RMRegressorCV"],
+)
+def test_info_on_a_multi_scale_model(tmp_path, capsys, model, weight_scale):
+    pytest.importorskip("skops")
+    model.fit(*_terrain(300))
+    save_model(model, tmp_path / "m.skops")
+    status, out, err = _run(capsys, "info", tmp_path / "m.skops")
+    assert status == 0, err
+    assert "n_components:        60 in blocks (20, 40)" in out
+    assert f"weight_scale_:       {weight_scale}" in out
+    assert "alpha_:              1\n" in out
 
 
 @pytest.mark.parametrize("suffix", [".xyz", ".csv", ".npy"])
@@ -148,7 +183,13 @@ def test_predict_writes_predictions_and_std(fitted, tmp_path, capsys, suffix):
 def test_predict_without_std_from_a_compact_model(fitted, tmp_path, capsys):
     points, models = fitted
     status, _, _ = _run(
-        capsys, "predict", models["compact.pkl"], points, "-o", tmp_path / "p.txt"
+        capsys,
+        "predict",
+        models["compact.pkl"],
+        points,
+        "-o",
+        tmp_path / "p.txt",
+        "--allow-pickle",
     )
     assert status == 0
     assert np.loadtxt(tmp_path / "p.txt").shape == (2000, 3)
@@ -178,7 +219,13 @@ def test_grid_to_every_format(fitted, tmp_path, capsys):
     assert header[0].startswith("ncols") and header[4] == "cellsize 25.0"
 
     status, _, _ = _run(
-        capsys, "grid", models["compact.pkl"], *common, "-o", tmp_path / "g.tif"
+        capsys,
+        "grid",
+        models["compact.pkl"],
+        *common,
+        "-o",
+        tmp_path / "g.tif",
+        "--allow-pickle",
     )
     assert status == 0
     north_up = tifffile.imread(tmp_path / "g.tif")
@@ -211,6 +258,7 @@ def test_a_grid_outside_the_domain_warns_on_one_line(fitted, tmp_path, capsys):
         capsys,
         "grid",
         models["compact.pkl"],
+        "--allow-pickle",
         "--spacing",
         100,
         "--region",
@@ -283,12 +331,12 @@ def test_nan_rows_are_refused_then_dropped_with_drop_nan(tmp_path, capsys):
 def test_progress_bar_on_a_terminal(tmp_path, capsys, monkeypatch):
     pytest.importorskip("tqdm")
     path = _write_xyz(tmp_path / "cloud.xyz")
-    monkeypatch.setattr(_cli, "_stderr_is_terminal", lambda: True)
-    monkeypatch.setattr(_cli, "_PROGRESS_DELAY", 0)
+    monkeypatch.setattr(_output, "stderr_is_terminal", lambda: True)
+    monkeypatch.setattr(_output, "PROGRESS_DELAY", 0)
     argv = ["fit", path, "-o", tmp_path / "m.pkl", *FAST, "--algorithm", "direct"]
     status, _, err = _run(capsys, *argv)
     assert status == 0 and "fit:" in err and "/2.00k" in err
-    status, out, err = _run(capsys, *argv, "--quiet")
+    status, out, err = _run(capsys, *argv, "--quiet", "--force")
     assert status == 0 and out == err == ""
 
 
@@ -354,6 +402,148 @@ def test_load_model_errors(tmp_path):
     save_model({"a": 1}, tmp_path / "dict.skops")
     with pytest.raises(ValueError, match="holds a dict, not a model"):
         load_model(tmp_path / "dict.skops")
+
+
+# -- outputs: never an input, never replaced without --force --------------------
+
+
+def test_an_output_that_is_an_input_is_refused(fitted, tmp_path, capsys):
+    points, models = fitted
+    model = models["full.skops"]
+    survey = tmp_path / "survey.xyz"
+    survey.write_bytes(points.read_bytes())
+    # The reported bug, through the installed command: predictions over the
+    # survey's own z values.
+    result = _rmr("predict", model, survey, "-o", survey)
+    assert result.returncode == 2, result.stderr
+    (line,) = result.stderr.splitlines()
+    assert "is the input" in line and "choose another output" in line
+    links = {}
+    for name, target in [("survey.npy", survey), ("model.npy", model),
+                         ("model.pkl", survey), ("g_std.npy", model)]:  # fmt: skip
+        links[name] = tmp_path / name
+        links[name].symlink_to(target)
+    for argv in (
+        ["predict", model, survey, "-o", survey, "--force"],
+        ["predict", model, survey, "-o", tmp_path / "." / "survey.xyz"],
+        ["predict", model, survey, "-o", links["survey.npy"], "--force"],
+        ["predict", model, survey, "-o", links["model.npy"], "--force"],
+        ["fit", survey, "-o", links["model.pkl"], "--force"],
+        ["grid", model, "--spacing", 100, "-o", links["model.npy"], "--force"],
+        ["grid", model, "--spacing", 100, "--std", "-o", tmp_path / "g.npy"],
+    ):
+        line = _assert_user_error(capsys, argv, "is the input")
+    assert "g_std.npy" in line
+    assert survey.read_bytes() == points.read_bytes()
+    assert load_model(model).n_features_in_ == 2
+    assert not (tmp_path / "g.npy").exists()
+
+
+def test_an_existing_output_is_replaced_only_with_force(fitted, tmp_path, capsys):
+    points, models = fitted
+    model = models["full.skops"]
+    table = tmp_path / "p.csv"
+    table.write_text("keep me\n")
+    result = _rmr("predict", model, points, "-o", table)
+    assert result.returncode == 2, result.stderr
+    (line,) = result.stderr.splitlines()
+    assert "p.csv' exists; pass --force to replace it" in line
+    assert table.read_text() == "keep me\n"
+    status, _, err = _run(capsys, "predict", model, points, "-o", table, "--force")
+    assert status == 0, err
+    assert table.read_text().startswith("# x,y,z_pred")
+
+    saved = tmp_path / "m.skops"
+    saved.write_text("keep me\n")
+    fit = ["fit", points, "-o", saved, *FAST, "-q"]
+    _assert_user_error(capsys, fit, "m.skops' exists", "--force")
+    assert saved.read_text() == "keep me\n"
+    assert _run(capsys, *fit, "--force")[0] == 0
+    assert load_model(saved).n_features_in_ == 2
+
+    # rmr grid --std writes OUT_std beside OUT: it asks before replacing either.
+    (tmp_path / "g_std.npy").write_text("keep me\n")
+    grid = ["grid", model, "--spacing", 100, "--std", "-o", tmp_path / "g.npy"]
+    _assert_user_error(capsys, grid, "g_std.npy' exists", "--force")
+    assert not (tmp_path / "g.npy").exists()
+    assert (tmp_path / "g_std.npy").read_text() == "keep me\n"
+    assert _run(capsys, *grid, "--force")[0] == 0
+    assert np.load(tmp_path / "g_std.npy").shape == np.load(tmp_path / "g.npy").shape
+
+
+def test_a_failed_write_keeps_the_file_it_was_to_replace(
+    fitted, tmp_path, capsys, monkeypatch
+):
+    points, models = fitted
+    table = tmp_path / "p.xyz"
+    table.write_text("keep me\n")
+
+    def full_disk(file, *args, **kwargs):
+        file.write("half")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(np, "savetxt", full_disk)
+    argv = ["predict", models["full.skops"], points, "-o", table, "--force"]
+    _assert_user_error(capsys, argv, "No space left on device")
+    assert table.read_text() == "keep me\n"
+    assert os.listdir(tmp_path) == ["p.xyz"]
+
+
+# -- pickles --------------------------------------------------------------------
+
+
+class _Payload:
+    """What an attacker's pickle does when it is loaded: here, create a file."""
+
+    def __init__(self, path):
+        self.path = str(path)
+
+    def __reduce__(self):
+        return (open, (self.path, "w"))
+
+
+def test_a_pickle_is_loaded_only_with_allow_pickle(fitted, tmp_path, capsys):
+    points, models = fitted
+    compact = models["compact.pkl"]
+    for argv in (
+        ["info", compact],
+        ["predict", compact, points, "-o", tmp_path / "p.xyz"],
+        ["grid", compact, "--spacing", 50, "-o", tmp_path / "g.npy"],
+    ):
+        _assert_user_error(
+            capsys, argv, "is a pickle", "runs code", "--allow-pickle", ".skops"
+        )
+        status, _, err = _run(capsys, *argv, "--allow-pickle")
+        assert status == 0, err
+
+
+def test_a_malicious_pickle_does_not_run_without_allow_pickle(tmp_path, capsys):
+    ran = tmp_path / "the_payload_ran"
+    evil = tmp_path / "someone_else.pkl"
+    evil.write_bytes(pickle.dumps(_Payload(ran)))
+    points = _write_xyz(tmp_path / "cloud.xyz", n=20)
+    result = _rmr("info", evil)
+    assert result.returncode == 2, result.stderr
+    (line,) = result.stderr.splitlines()
+    assert "runs code from the file" in line and "--allow-pickle" in line
+    for argv in (
+        ["predict", evil, points, "-o", tmp_path / "p.xyz"],
+        ["grid", evil, "--spacing", 10, "-o", tmp_path / "g.npy"],
+    ):
+        _assert_user_error(capsys, argv, "--allow-pickle")
+    assert not ran.exists()
+    # The flag is what kept it from running.
+    _assert_user_error(capsys, ["info", evil, "--allow-pickle"], "TextIOWrapper")
+    assert ran.exists()
+
+
+def test_help_of_the_commands_that_load_a_model_warns_about_pickles(capsys):
+    for command in ("predict", "grid", "info"):
+        with pytest.raises(SystemExit):
+            main([command, "--help"])
+        text = " ".join(capsys.readouterr().out.split())
+        assert "--allow-pickle" in text and "runs code from the file" in text
+        assert ".skops files, skops' safe format, load without it" in text
 
 
 # -- user errors: one line on stderr, status 2 ----------------------------------
@@ -493,7 +683,9 @@ def test_a_compact_model_asked_for_std(fitted, tmp_path, capsys):
         ["grid", compact, "--spacing", 10, "--std", "-o", tmp_path / "g.npy"],
         ["predict", compact, points, "--std", "-o", tmp_path / "p.xyz"],
     ):
-        _assert_user_error(capsys, argv, "compact model", "--std", "--compact")
+        _assert_user_error(
+            capsys, [*argv, "--allow-pickle"], "compact model", "--std", "--compact"
+        )
 
 
 def test_user_errors_about_model_files(fitted, tmp_path, capsys):
@@ -501,18 +693,19 @@ def test_user_errors_about_model_files(fitted, tmp_path, capsys):
     (tmp_path / "text.skops").write_text("hello\n")
     _assert_user_error(capsys, ["info", tmp_path / "text.skops"], "not a skops model")
     (tmp_path / "text.pkl").write_text("hello\n")
-    _assert_user_error(capsys, ["info", tmp_path / "text.pkl"], "not a readable pickle")
+    info = ["info", "--allow-pickle"]
+    _assert_user_error(capsys, [*info, tmp_path / "text.pkl"], "not a readable pickle")
     with open(tmp_path / "dict.pkl", "wb") as f:
         pickle.dump({"coef_": 1}, f)
-    _assert_user_error(capsys, ["info", tmp_path / "dict.pkl"], "holds a dict")
+    _assert_user_error(capsys, [*info, tmp_path / "dict.pkl"], "holds a dict")
     from sklearn.linear_model import Ridge
 
     save_model(Ridge(), tmp_path / "ridge.pkl")
     _assert_user_error(
-        capsys, ["info", tmp_path / "ridge.pkl"], "holds a Ridge", "rmr_sklearn"
+        capsys, [*info, tmp_path / "ridge.pkl"], "holds a Ridge", "rmr_sklearn"
     )
     save_model(RMRegressor(), tmp_path / "unfitted.pkl")
-    _assert_user_error(capsys, ["info", tmp_path / "unfitted.pkl"], "unfitted")
+    _assert_user_error(capsys, [*info, tmp_path / "unfitted.pkl"], "unfitted")
     _assert_user_error(capsys, ["info", tmp_path / "none.skops"], "No model file")
     _assert_user_error(capsys, ["info", points], "'.xyz'", "a model file")
     _assert_user_error(
@@ -523,17 +716,18 @@ def test_user_errors_about_model_files(fitted, tmp_path, capsys):
 
 def test_a_bug_keeps_its_traceback(monkeypatch):
     # A ValueError raised by numpy, not by our code: not a user error.
-    monkeypatch.setattr(_cli, "_info", lambda args: np.zeros(2) + np.zeros(3))
+    commands = _commands.COMMANDS
+    monkeypatch.setitem(commands, "info", lambda args: np.zeros(2) + np.zeros(3))
     with pytest.raises(ValueError, match="broadcast"):
         main(["info", "m.skops"])
-    monkeypatch.setattr(_cli, "_info", lambda args: {}["key"])
+    monkeypatch.setitem(commands, "info", lambda args: {}["key"])
     with pytest.raises(KeyError):
         main(["info", "m.skops"])
 
     def broken_import(args):
         from rmr_sklearn import no_such_name  # noqa: F401
 
-    monkeypatch.setattr(_cli, "_info", broken_import)
+    monkeypatch.setitem(commands, "info", broken_import)
     with pytest.raises(ImportError, match="no_such_name"):
         main(["info", "m.skops"])
 
@@ -551,9 +745,9 @@ def test_a_missing_optional_package_is_a_user_error(tmp_path, capsys, monkeypatc
 
 
 def test_help_shows_every_option_with_its_default(capsys):
-    parser = _cli._parser()
+    parser = _parser.parser()
     (commands,) = [a for a in parser._actions if isinstance(a, _SubParsersAction)]
-    formatter = _cli._Formatter("rmr")
+    formatter = _parser.Formatter("rmr")
     for name, sub in commands.choices.items():
         with pytest.raises(SystemExit) as exit:
             main([name, "--help"])
@@ -587,6 +781,21 @@ def test_python_m_rmr_sklearn_version():
     assert result.stdout.strip() == f"rmr {__version__}"
 
 
+@pytest.mark.parametrize("option", ["--version", "--help"])
+def test_version_and_help_import_neither_numpy_nor_scikit_learn(option):
+    code = (
+        "import sys\nfrom rmr_sklearn._cli import main\ntry:\n"
+        f"    main([{option!r}])\nexcept SystemExit:\n    pass\n"
+        "print(*sorted(sys.modules), file=sys.stderr)"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120
+    )
+    assert result.returncode == 0, result.stderr
+    imported = {name.split(".")[0] for name in result.stderr.split()}
+    assert not imported & {"numpy", "scipy", "sklearn", "pandas"}
+
+
 def test_demo_on_a_point_file(tmp_path, capsys):
     path = _write_xyz(tmp_path / "cloud.xyz", n=3000)
     results = demo(
@@ -615,9 +824,9 @@ def test_a_skops_model_without_skops_is_refused_before_the_fit(
     tmp_path, capsys, monkeypatch
 ):
     fitted = []
-    monkeypatch.setattr(_cli, "find_spec", lambda name: None)
+    monkeypatch.setattr(_commands, "find_spec", lambda name: None)
     monkeypatch.setattr(
-        _cli.RMRegressor, "fit", lambda self, *args: fitted.append(1) or self
+        RMRegressor, "fit", lambda self, *args: fitted.append(1) or self
     )
     points = tmp_path / "points.xyz"
     np.savetxt(points, np.random.RandomState(0).uniform(size=(50, 3)))

@@ -19,6 +19,7 @@ from rmr_sklearn._base import (
     penalty_weights_of,
 )
 from rmr_sklearn._compat import Hidden, Interval, StrOptions, fit_context
+from rmr_sklearn._domain import Domain
 from rmr_sklearn._mapping import (
     MAPPING_DEFAULTS,
     MAPPING_PARAMETER_CONSTRAINTS,
@@ -443,6 +444,11 @@ class RMRegressor(
         self._fitted = model
         return self
 
+    def __setstate__(self, state):
+        if "coef_" in state and "_fitted" not in state:
+            state = _state_of_0_2(state)
+        super().__setstate__(state)
+
     def compact(self):
         """Drop what only continuing the fit needs, leaving a small model.
 
@@ -763,6 +769,49 @@ class RMRegressor(
                 f"This RMRegressor was fitted with {fitted} but partial_fit got "
                 f"{given}; pass y of the same shape as in the first fit."
             )
+
+
+def _state_of_0_2(state):
+    """The state of a model saved by rmr_sklearn 0.2, which kept its fitted
+    model in attributes, as one FittedModel (so its files still load)."""
+    state = dict(state)
+    old = {
+        name: state.pop(name, None)
+        for name in (
+            "mapping_",
+            "coef_",
+            "intercept_",
+            "alpha_",
+            "weight_scale_",
+            "n_iter_",
+            "domain_",
+            "stats_",
+            "_coverage",
+            "_single_target",
+            "_fit_intercept",
+            "_fitted_penalty_weights",
+            "_no_stats_reason",
+            "_sgd_state",
+        )
+    }
+    single_target = old["_single_target"]
+    coef = np.asarray(old["coef_"], dtype=np.float64)
+    state["_fitted"] = FittedModel(
+        old["mapping_"],
+        coef[:, None] if single_target else coef.T,
+        np.atleast_1d(np.asarray(old["intercept_"], dtype=np.float64)),
+        float(old["alpha_"]),
+        single_target,
+        old["_fit_intercept"],
+        "sgd" if old["_sgd_state"] is not None else state["solver"],
+        Domain(np.asarray(old["domain_"]), old["_coverage"]),
+        penalty_weights=old["_fitted_penalty_weights"],
+        stats=old["stats_"],
+        sgd_state=old["_sgd_state"],
+        no_stats_reason=old["_no_stats_reason"],
+        n_iter=old["n_iter_"],
+    )
+    return state
 
 
 def average_of(models, no_stats_reason):

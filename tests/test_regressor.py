@@ -818,3 +818,33 @@ def test_nufft_needs_a_sin_or_cos_mapping_and_finufft(data, monkeypatch):
         small_model(algorithm="nufft").fit(X, y)
     # auto falls back to direct.
     small_model(algorithm="auto").fit(np.tile(X, (50, 1)), np.tile(y, 50))
+
+
+def test_a_model_saved_by_version_0_2_loads_and_predicts(data):
+    # rmr_sklearn 0.2 kept the fitted model in attributes of the estimator.
+    X, y = data
+    model = small_model().fit(X, y)
+    state = {
+        name: value for name, value in model.__getstate__().items() if name != "_fitted"
+    }
+    state.update(
+        mapping_=model.mapping_,
+        coef_=model.coef_.copy(),
+        intercept_=model.intercept_,
+        alpha_=model.alpha_,
+        weight_scale_=model.weight_scale_,
+        n_iter_=1,
+        domain_=model.domain_,
+        stats_=model.stats_,
+        _coverage=Domain.of_points(X).coverage,
+        _single_target=True,
+        _fit_intercept=True,
+        _fitted_penalty_weights=None,
+    )
+    old = RMRegressor.__new__(RMRegressor)
+    old.__setstate__(state)
+    np.testing.assert_array_equal(old.predict(X), model.predict(X))
+    np.testing.assert_array_equal(
+        old.predict(X, return_std=True)[1], model.predict(X, return_std=True)[1]
+    )
+    old.partial_fit(X, y)

@@ -11,6 +11,7 @@ This module knows nothing of estimators: arrays and a function that sums one
 chunk's statistics come in, statistics go out.
 """
 
+import functools
 from dataclasses import dataclass
 
 import dask
@@ -219,9 +220,18 @@ def dask_coverage(X, box):
     return Coverage(empty.origin, empty.cell, empty.shape, np.packbits(occupied))
 
 
+def _predict_chunk(predict, n_targets, X):
+    """``predict(X)``, or no predictions for a chunk without rows (which the
+    numpy path's validation refuses, as it refuses empty input)."""
+    if X.shape[0] == 0:
+        return np.empty((0,) if n_targets is None else (0, n_targets), dtype=X.dtype)
+    return predict(X)
+
+
 def dask_predict(predict, X, n_targets):
     """``predict`` applied to each row chunk of X, lazily: a dask array of
     shape (n_samples,) for ``n_targets=None`` or (n_samples, n_targets)."""
+    predict = functools.partial(_predict_chunk, predict, n_targets)
     if n_targets is None:
         return X.map_blocks(predict, drop_axis=1, dtype=X.dtype)
     return X.map_blocks(predict, chunks=(X.chunks[0], (n_targets,)), dtype=X.dtype)

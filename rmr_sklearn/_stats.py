@@ -253,7 +253,11 @@ def block_rows(n_components, itemsize):
 
 def _block_bounds(n_samples, batch_size, n_threads):
     """Start rows of the blocks: ``batch_size`` rows each, or, by default, the
-    block rule's size evened out so that every thread gets as many blocks."""
+    block rule's size evened out so that every thread gets as many blocks.
+    No rows make no blocks (an empty chunk of a dask array, whose statistics
+    are zero)."""
+    if n_samples == 0:
+        return range(0)
     n_blocks = -(-n_samples // batch_size)
     n_blocks = -(-n_blocks // n_threads) * n_threads
     return range(0, n_samples, max(1, -(-n_samples // n_blocks)))

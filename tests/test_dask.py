@@ -70,6 +70,46 @@ def test_rmregressor_on_dask_arrays_equals_numpy_fit(client, data, no_gather):
     assert_allclose(dask_fit.stats_.gram, gram, atol=1e-8 * np.abs(gram).max())
 
 
+@pytest.mark.parametrize("algorithm", ["direct", "nufft"])
+@pytest.mark.parametrize("weighted", [False, True])
+def test_dask_fit_with_an_empty_row_chunk_equals_numpy_fit(
+    client, data, algorithm, weighted
+):
+    # Boolean indexing can leave a chunk without rows: its statistics are
+    # zero, and the fit is that of the remaining rows.
+    if algorithm == "nufft":
+        pytest.importorskip("finufft")
+    X, Y, sample_weight = data
+    # Near the origin: at UTM-like magnitudes the moments' summation orders
+    # alone move the coefficients by about 1e-10.
+    X = X - [5e5, 0.0]
+    keep = np.arange(len(X)) >= 450  # all of the first chunk's rows go
+    X_dask, y_dask, w_dask, keep_dask = _as_dask(X, Y[:, 0], sample_weight, keep)
+    X_dask, y_dask, w_dask = (a[keep_dask] for a in (X_dask, y_dask, w_dask))
+    for array in (X_dask, y_dask, w_dask):
+        array.compute_chunk_sizes()
+    assert X_dask.chunks[0][0] == 0 and all(X_dask.chunks[0][1:])
+    params = {
+        "n_components": 20,
+        "weight_scale": 1.0,
+        "alpha": 1.0,
+        "algorithm": algorithm,
+        "random_state": 0,
+    }
+    weights = {"sample_weight": sample_weight[keep]} if weighted else {}
+    numpy_fit = RMRegressor(**params).fit(X[keep], Y[keep, 0], **weights)
+    weights = {"sample_weight": w_dask} if weighted else {}
+    dask_fit = RMRegressor(**params).fit(X_dask, y_dask, **weights)
+    assert_allclose(dask_fit.coef_, numpy_fit.coef_, rtol=0, atol=1e-10)
+    assert_allclose(dask_fit.intercept_, numpy_fit.intercept_, rtol=0, atol=1e-10)
+    # ... and its predictions are none.
+    mean, std = dask_fit.predict(X_dask, return_std=True)
+    assert mean.chunks == std.chunks == (X_dask.chunks[0],)
+    expected_mean, expected_std = numpy_fit.predict(X[keep], return_std=True)
+    assert_allclose(mean.compute(), expected_mean, rtol=0, atol=1e-9)
+    assert_allclose(std.compute(), expected_std, rtol=1e-8)
+
+
 def test_dask_fit_with_numpy_targets_and_float32(client, data):
     X, Y, _ = data
     X32 = (X - X.mean(axis=0)).astype(np.float32)

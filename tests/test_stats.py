@@ -147,6 +147,28 @@ def test_block_rule_and_even_blocks_per_thread(problem):
     assert len(blocks) % 2 == 0 and max(blocks) <= rows
 
 
+@pytest.mark.parametrize("n_jobs", [1, 2])
+@pytest.mark.parametrize("batch_size", [None, 64])
+def test_no_rows_have_zero_stats(problem, n_jobs, batch_size):
+    # An empty row chunk of a dask array (after boolean indexing) is summed
+    # like any other: its statistics are the zero of the sum.
+    X, Y, weights, mapping = problem
+    offsets = {"y_offset": Y.mean(axis=0), "s_offset": np.full(40, 0.5)}
+    common = {"batch_size": batch_size, "n_jobs": n_jobs, **offsets}
+    for sample_weight in (None, weights[:0]):
+        stats = accumulate_stats(
+            X[:0], Y[:0], mapping, sample_weight=sample_weight, **common
+        )
+        assert stats.n_samples == 0 and stats.sum_w == 0
+        for name in ("sum_s", "gram", "cross", "sum_y", "yy"):
+            assert not np.any(getattr(stats, name)), name
+        np.testing.assert_array_equal(stats.s_offset, offsets["s_offset"])
+    (group,) = accumulate_group_stats(
+        X[:0], Y[:0], mapping, np.zeros(0, int), 1, **common
+    )
+    assert group.n_samples == 0 and not group.gram.any()
+
+
 def test_progress_reports_every_row(problem):
     X, Y, _, mapping = problem
     done = []

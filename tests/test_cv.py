@@ -462,7 +462,9 @@ def test_bad_multi_scale_grids_are_named(params, match):
 
 
 def _block_folds():
-    return BlockKFold(shape=6, random_state=0, test_blocks="interior")
+    # A seed whose folds choose differently from the random folds on both
+    # grids (seed 0's do not on GRID), so that a tolerance can move the choice.
+    return BlockKFold(shape=6, random_state=1, test_blocks="interior")
 
 
 @pytest.mark.parametrize("grid", [GRID, {"n_components": [BLOCKS]}])

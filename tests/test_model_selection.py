@@ -45,6 +45,54 @@ def test_shuffle_and_seed(points):
     assert tests[0] == tests[1] and tests[0] != tests[2]
 
 
+@pytest.fixture
+def survey():
+    """An 8 x 8 grid of 100 m blocks, each of a different row count (on real
+    surveys, with hundreds of rows a block, equal counts are rare)."""
+    rng = np.random.RandomState(0)
+    counts = 40 + 5 * rng.permutation(64)
+    cells = [(i, j) for i in range(8) for j in range(8)]
+    return np.concatenate(
+        [
+            100 * (np.add(cell, rng.uniform(0, 1, (count, 2))))
+            for cell, count in zip(cells, counts, strict=True)
+        ]
+    )
+
+
+def fold_of_rows(folds, X):
+    return fold_labels(list(folds.split(X)), len(X))
+
+
+def partition(labels):
+    """The folds' rows, whatever the folds' order."""
+    return frozenset(frozenset(np.flatnonzero(labels == f)) for f in np.unique(labels))
+
+
+def test_balanced_folds_follow_the_shuffle_on_blocks_of_distinct_sizes(survey):
+    # A strict largest-first deal orders the blocks by their sizes alone: with
+    # distinct sizes every seed, and no shuffle, gave the same folds.
+    sizes = np.bincount(BlockKFold(spacing=100.0).block_labels(survey))
+    assert len(sizes) == len(np.unique(sizes)) == 64
+    partitions = set()
+    for seed in range(10):
+        labels = fold_of_rows(BlockKFold(spacing=100.0, random_state=seed), survey)
+        rows = np.bincount(labels)
+        assert rows.max() - rows.min() <= 0.01 * len(survey)  # balanced
+        partitions.add(partition(labels))
+    assert len(partitions) == 10
+    labels = fold_of_rows(BlockKFold(spacing=100.0, shuffle=False), survey)
+    again = BlockKFold(spacing=100.0, shuffle=False, random_state=3)
+    assert np.array_equal(labels, fold_of_rows(again, survey))  # deterministic
+    assert partition(labels) not in partitions
+    # Without the shuffle, runs of adjacent blocks in the grid's order (strips
+    # along the first column), each within a block of a fifth of the rows.
+    cells = np.floor((survey - survey.min(axis=0)) / 100.0)
+    grid_order = np.lexsort((cells[:, 1], cells[:, 0]))
+    assert np.all(np.diff(labels[grid_order]) >= 0)
+    assert np.abs(np.bincount(labels) - len(survey) / 5).max() <= sizes.max() / 2
+
+
 @pytest.mark.parametrize(
     "params, match",
     [

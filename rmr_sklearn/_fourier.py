@@ -62,6 +62,21 @@ _MAX_FREQUENCIES = 2**22
 # Complex strengths (or outputs) of one execute: n_trans is split into batches
 # when groups times targets times points exceed this.
 _STRENGTH_BYTES = 256 * 2**20
+# Points of one chunk of the statistics' rows. The statistics are sums over
+# the rows, taken a chunk at a time so that a fit's memory does not grow with
+# n: a chunk holds about 80 bytes a point in 2-d (our standardised columns and
+# finufft's rescaled copy, its phases and sort index, a strength vector and
+# finufft's phased copy). finufft's type-3 setpts takes the points and the
+# frequencies together, so every chunk repeats the frequencies' setup, and
+# its execute their interpolation and FFT: measured at M=850 (723,350
+# frequencies, one thread), 1.4 s a chunk against 2.2 µs a point. A chunk is
+# at least 2^20 points and twice a plan's frequencies: its memory stays of
+# the order of the plan's own (about 130 bytes a frequency) and the repeat
+# costs less than half its points' work. M=850: chunks of up to 1,446,700
+# points, about 115 MB; a 2M-point fit takes two and peaks at about 410 MB
+# (490 MB in one).
+_CHUNK_POINTS = 2**20
+_CHUNK_POINTS_PER_FREQUENCY = 2
 # Points of one prediction plan (about 100 bytes each, with its output).
 _PREDICT_POINTS = 2**20
 # Bytes of one block of the grid evaluation's operands.
@@ -169,11 +184,17 @@ def _check_applies(feature_map):
 
 def _standardised_columns(feature_map, X):
     """The columns of ``(X - mean) / scale`` in float64, each contiguous (the
-    layout finufft takes)."""
-    Z = np.asarray(X, dtype=np.float64).T
-    if feature_map.mean is not None:
-        Z = (Z - feature_map.mean[:, None]) / feature_map.scale[:, None]
-    return [np.ascontiguousarray(column) for column in Z]
+    layout finufft takes), one column at a time (no temporary of all of X)."""
+    if feature_map.mean is None:
+        return [np.ascontiguousarray(column, dtype=np.float64) for column in X.T]
+    columns = []
+    for column, mean, scale in zip(
+        X.T, feature_map.mean, feature_map.scale, strict=True
+    ):
+        column = np.subtract(column, mean, dtype=np.float64)
+        column /= scale
+        columns.append(column)
+    return columns
 
 
 def _phases(feature_map):
@@ -330,11 +351,15 @@ def _plan(finufft, sources, targets, n_trans, eps, n_threads):
         nthreads=n_threads,
         upsampfac=_UPSAMPLING,
     )
+    _set_points(plan, sources, targets)
+    return plan
+
+
+def _set_points(plan, sources, targets):
     plan.setpts(
         **dict(zip("xyz", sources, strict=False)),
         **dict(zip("stu", targets, strict=False)),
     )
-    return plan
 
 
 def _batch_size(n_trans, n_values):
@@ -345,14 +370,43 @@ def _batch_size(n_trans, n_values):
     return max(k for k in range(1, n_trans + 1) if n_trans % k == 0 and k <= fits)
 
 
-def _executes(finufft, sources, targets, strengths, n_trans, eps, n_threads):
-    """Yield ``(first, F)`` for batches of the ``n_trans`` transforms of one
-    plan: F holds the transforms ``first, first + 1, ...`` as rows, and
-    ``strengths(start, stop)`` gives their complex strengths."""
-    batch = _batch_size(n_trans, max(len(sources[0]), len(targets[0])))
-    plan = _plan(finufft, sources, targets, batch, eps, n_threads)
-    for first in range(0, n_trans, batch):
-        yield first, plan.execute(strengths(first, first + batch)).reshape(batch, -1)
+def _row_chunks(n_samples, n_components):
+    """Row slices of the statistics' chunks, as few as hold at most
+    ``_chunk_points(n_components)`` rows each, of about equal size."""
+    most = _chunk_points(n_components)
+    size = -(-n_samples // -(-n_samples // most))
+    return [
+        slice(start, min(start + size, n_samples))
+        for start in range(0, n_samples, size)
+    ]
+
+
+def _chunk_points(n_components):
+    """Most rows of one chunk of the statistics (see ``_CHUNK_POINTS``)."""
+    frequencies = min(n_components * (n_components + 1), _MAX_FREQUENCIES)
+    return max(_CHUNK_POINTS, _CHUNK_POINTS_PER_FREQUENCY * frequencies)
+
+
+def _executes(finufft, chunks, targets, strengths, n_trans, eps, n_threads):
+    """Yield ``(chunk, first, F)`` for each chunk of points and each batch of
+    the ``n_trans`` transforms from them to the frequencies ``targets``.
+
+    ``chunks`` yields ``(chunk, sources)``, the sources a list of contiguous
+    columns; F holds the transforms ``first, first + 1, ...`` as rows, and
+    ``strengths(chunk, start, stop)`` gives their complex strengths. One plan
+    serves every chunk, its points set again for each (a type-3 setpts takes
+    both point sets, so each chunk repeats the frequencies' setup).
+    """
+    plan = batch = None
+    for chunk, sources in chunks:
+        if plan is None:
+            batch = _batch_size(n_trans, max(len(sources[0]), len(targets[0])))
+            plan = _plan(finufft, sources, targets, batch, eps, n_threads)
+        else:
+            _set_points(plan, sources, targets)
+        for first in range(0, n_trans, batch):
+            F = plan.execute(strengths(chunk, first, first + batch))
+            yield chunk, first, F.reshape(batch, -1)
 
 
 # -- statistics ---------------------------------------------------------------
@@ -413,7 +467,10 @@ def fourier_stats(
     ``w_j`` (one plan per band of rows when M > 2047), with one strength
     vector per group; the cross terms from a second transform to the M
     frequencies ``w_j``, with one strength vector per group and target; the
-    sums of weights and targets are summed directly.
+    sums of weights and targets are summed directly. The rows are taken in
+    chunks (at least 2^20 rows, and twice a plan's frequencies: 1.4 million
+    at M=850), each plan's points set again for each chunk, so that memory
+    does not grow with the number of rows.
 
     Parameters
     ----------
@@ -466,68 +523,90 @@ def fourier_stats(
     n_grid = grid_points(point_halfwidth(feature_map, X), _gram_halfwidth(weights), eps)
     _check_grid_fits(n_grid, n_groups * n_targets, n_threads, "the statistics")
 
-    points = _standardised_columns(feature_map, X)
-    Yc = Y - stats[0].y_offset
-    row_weights = np.ones(n_samples) if sample_weight is None else sample_weight
+    # Every sum is over the rows, a chunk of them at a time: memory does not
+    # grow with n (per row, only the inputs are held).
+    row_chunks = _row_chunks(n_samples, n_components)
+    y_offset = stats[0].y_offset
 
-    def group_weights(group):
-        if labels is None:
-            return row_weights
-        return np.where(labels == group, row_weights, 0.0)
+    def group_weights(chunk, group):
+        """The weights of the chunk's rows in ``group`` (0 for the others)."""
+        if sample_weight is None:
+            w = np.ones(chunk.stop - chunk.start)
+        else:
+            w = sample_weight[chunk]
+        return w if labels is None else np.where(labels[chunk] == group, w, 0.0)
 
-    for group, group_stats in enumerate(stats):
-        w = group_weights(group)
-        group_stats.n_samples = (
-            n_samples if labels is None else int(np.count_nonzero(labels == group))
-        )
-        group_stats.sum_w = float(w.sum())
-        group_stats.sum_y = w @ Yc
-        group_stats.yy = w @ (Yc * Yc)
+    def chunks():
+        """``(chunk, standardised columns)``, one chunk at a time."""
+        for chunk in row_chunks:
+            yield chunk, _standardised_columns(feature_map, X[chunk])
+
+    for chunk in row_chunks:
+        Yc = Y[chunk] - y_offset
+        for group, group_stats in enumerate(stats):
+            w = group_weights(chunk, group)
+            group_stats.n_samples += (
+                w.size
+                if labels is None
+                else int(np.count_nonzero(labels[chunk] == group))
+            )
+            group_stats.sum_w += float(w.sum())
+            group_stats.sum_y += w @ Yc
+            group_stats.yy += w @ (Yc * Yc)
 
     phases = _phases(feature_map)
     _add_gram(
-        finufft, feature_map, points, group_weights, stats, phases, eps, n_threads
+        finufft, feature_map, chunks, group_weights, stats, phases, eps, n_threads
     )
     for group_stats in stats:
         _subtract_offset(group_stats)
 
-    def weighted_targets(start, stop):
-        rows = [
-            group_weights(k // n_targets) * Yc[:, k % n_targets]
-            for k in range(start, stop)
-        ]
-        return np.array(rows, dtype=np.complex128)
+    def weighted_targets(chunk, start, stop):
+        strengths = np.zeros((stop - start, chunk.stop - chunk.start), np.complex128)
+        for row, k in zip(strengths, range(start, stop), strict=True):
+            w = group_weights(chunk, k // n_targets)
+            np.multiply(
+                w, Y[chunk, k % n_targets] - y_offset[k % n_targets], out=row.real
+            )
+        return strengths
 
     columns = [np.ascontiguousarray(column) for column in weights.T]
     turned = _to_half_space(columns)
-    for first, F in _executes(
-        finufft, points, columns, weighted_targets, n_groups * n_targets, eps, n_threads
+    for _, first, F in _executes(
+        finufft,
+        chunks(),
+        columns,
+        weighted_targets,
+        n_groups * n_targets,
+        eps,
+        n_threads,
     ):
         for k, row in enumerate(F, start=first):
             _from_half_space(row, turned)
             group_stats = stats[k // n_targets]
-            group_stats.cross[:, k % n_targets] = _real_part(row * phases, activation)
+            group_stats.cross[:, k % n_targets] += _real_part(row * phases, activation)
     for group_stats in stats:
         group_stats.cross -= np.outer(s_offset, group_stats.sum_y)
     return stats
 
 
 def _add_gram(
-    finufft, feature_map, points, group_weights, stats, phases, eps, n_threads
+    finufft, feature_map, chunks, group_weights, stats, phases, eps, n_threads
 ):
-    """Fill the groups' ``gram`` and ``sum_s`` of S itself (the offsets come
-    later): one plan per band of the Gram's rows, with the frequencies
-    ``w_i - w_j`` and ``w_i + w_j`` above the diagonal, ``2 w_i`` on it, and,
-    in the first band, the ``w_j`` of the sums of features."""
+    """Add to the groups' ``gram`` and ``sum_s`` those of S itself (the
+    offsets come later), from the ``chunks()`` of points: one plan per band of
+    the Gram's rows, with the frequencies ``w_i - w_j`` and ``w_i + w_j``
+    above the diagonal, ``2 w_i`` on it, and, in the first band, the ``w_j``
+    of the sums of features. The groups' ``sum_w`` are already summed."""
     activation, weights = feature_map.activation, feature_map.weights
     n_components, n_features = weights.shape
     sign = -1.0 if activation == "sin" else 1.0
 
-    def strengths(start, stop):
-        return np.array(
-            [group_weights(group) for group in range(start, stop)],
-            dtype=np.complex128,
-        )
+    def strengths(chunk, start, stop):
+        strengths = np.zeros((stop - start, chunk.stop - chunk.start), np.complex128)
+        for row, group in zip(strengths, range(start, stop), strict=True):
+            row.real = group_weights(chunk, group)
+        return strengths
 
     for band, (start, stop) in enumerate(_pair_bands(n_components, _MAX_FREQUENCIES)):
         above = (
@@ -556,8 +635,11 @@ def _add_gram(
             slice(2 * rows.size, 2 * rows.size + diagonal.size),
         )
         del rows, columns
-        for first, F in _executes(
-            finufft, points, targets, strengths, len(stats), eps, n_threads
+        for group_stats in stats:
+            # The difference term of the diagonal is F(0) = Σ w, exactly.
+            group_stats.gram[diagonal, diagonal] = 0.5 * group_stats.sum_w
+        for _, first, F in _executes(
+            finufft, chunks(), targets, strengths, len(stats), eps, n_threads
         ):
             for group_stats, row in zip(stats[first:], F, strict=False):
                 _from_half_space(row, turned)
@@ -565,14 +647,11 @@ def _add_gram(
                 values *= sign
                 values += _real_product(row[:n_pairs], difference_phases)
                 values *= 0.5
-                group_stats.gram[start:stop, start:][above] = values
-                # The difference term of the diagonal is F(0) = Σ w, exactly.
+                group_stats.gram[start:stop, start:][above] += values
                 squares = _real_product(row[on_diagonal], phases[diagonal] ** 2)
-                group_stats.gram[diagonal, diagonal] = 0.5 * (
-                    group_stats.sum_w + sign * squares
-                )
+                group_stats.gram[diagonal, diagonal] += 0.5 * sign * squares
                 if band == 0:
-                    group_stats.sum_s = _real_part(
+                    group_stats.sum_s += _real_part(
                         row[on_diagonal.stop :] * phases, activation
                     )
 
@@ -771,20 +850,23 @@ def _fourier_work(n_samples, feature_map, halfwidth, n_targets, n_groups, eps):
     terms in units of the default eps's kernel)."""
     n_components, n_features = feature_map.weights.shape
     n_bands = len(_pair_bands(n_components, _MAX_FREQUENCIES))
+    # Every chunk of rows sets every plan's points and frequencies again.
+    n_chunks = -(-n_samples // _chunk_points(n_components))
     n_transforms = n_bands * n_groups + n_groups * n_targets
     # The Gram's plans: M² + M frequencies; the cross terms' plan: M.
     n_frequencies = n_components * (n_components + 2)
     n_grid = grid_points(halfwidth, _gram_halfwidth(feature_map.weights), eps)
     kernel = (_kernel_width(eps) / _kernel_width(DEFAULT_EPS)) ** n_features
     return {
-        "plan": n_bands + 1,
+        "plan": n_chunks * (n_bands + 1),
         "plan_point": n_samples * (n_bands + 1),
-        "plan_frequency": n_frequencies,
+        "plan_frequency": n_chunks * n_frequencies,
         "spread": kernel * n_samples * n_transforms,
-        "interpolate": kernel
+        "interpolate": n_chunks
+        * kernel
         * n_components
         * ((n_components + 1) * n_groups + n_groups * n_targets),
-        "fft": n_transforms * n_grid * math.log2(max(n_grid, 2.0)),
+        "fft": n_chunks * n_transforms * n_grid * math.log2(max(n_grid, 2.0)),
     }
 
 

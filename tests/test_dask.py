@@ -8,6 +8,7 @@ da = pytest.importorskip("dask.array")
 distributed = pytest.importorskip("distributed")
 
 from joblib import parallel_config  # noqa: E402
+from sklearn.base import clone  # noqa: E402
 from sklearn.model_selection import ShuffleSplit  # noqa: E402
 
 from rmr_sklearn import BaggedRMR, BlockKFold, RMRegressor, RMRegressorCV  # noqa: E402
@@ -108,6 +109,31 @@ def test_dask_fit_with_an_empty_row_chunk_equals_numpy_fit(
     expected_mean, expected_std = numpy_fit.predict(X[keep], return_std=True)
     assert_allclose(mean.compute(), expected_mean, rtol=0, atol=1e-9)
     assert_allclose(std.compute(), expected_std, rtol=1e-8)
+
+
+def test_nufft_stats_of_a_dask_chunk_stream_its_rows(client, data, monkeypatch):
+    # Each chunk's statistics come from the numpy backend, which takes the
+    # rows of a chunk larger than its own chunks in several transforms.
+    finufft = pytest.importorskip("finufft")
+    from rmr_sklearn import _fourier
+
+    points, setpts = [], finufft.Plan.setpts
+
+    def spy(self, x=None, *args, **kwargs):
+        points.append(len(x))
+        return setpts(self, x, *args, **kwargs)
+
+    monkeypatch.setattr(finufft.Plan, "setpts", spy)
+    monkeypatch.setattr(_fourier, "_CHUNK_POINTS", 128, raising=False)
+    monkeypatch.setattr(_fourier, "_CHUNK_POINTS_PER_FREQUENCY", 0, raising=False)
+    X, Y, sample_weight = data
+    X = X - [5e5, 0.0]  # see test_dask_fit_with_an_empty_row_chunk_...
+    params = {"weight_scale": 1.0, "alpha": 1.0, "algorithm": "nufft"}
+    model = _model(**params, n_components=20, random_state=0)
+    numpy_fit = clone(model).fit(X, Y, sample_weight=sample_weight)
+    dask_fit = clone(model).fit(*_as_dask(X, Y, sample_weight))  # 450-row chunks
+    assert points and max(points) <= 128
+    assert_allclose(dask_fit.coef_, numpy_fit.coef_, rtol=0, atol=1e-10)
 
 
 def test_dask_fit_with_numpy_targets_and_float32(client, data):

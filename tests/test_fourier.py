@@ -120,6 +120,73 @@ def test_bands_and_batches_give_the_same_stats(monkeypatch):
         assert_stats_close(g, e, rtol=1e-13)
 
 
+@pytest.fixture
+def finufft_calls(monkeypatch):
+    """Record finufft's plans, the points each setpts gives them (sources and
+    targets) and the strengths each execute gets."""
+    finufft = pytest.importorskip("finufft")
+    calls = {"plans": [], "sources": [], "targets": [], "strengths": []}
+    init, setpts, execute = (
+        finufft.Plan.__init__,
+        finufft.Plan.setpts,
+        finufft.Plan.execute,
+    )
+
+    def spy_init(self, *args, **kwargs):
+        calls["plans"].append(self)
+        init(self, *args, **kwargs)
+
+    def spy_setpts(self, x=None, y=None, z=None, s=None, t=None, u=None):
+        calls["sources"].append(len(x))
+        calls["targets"].append(len(s))
+        return setpts(self, x, y, z, s, t, u)
+
+    def spy_execute(self, data, out=None):
+        calls["strengths"].append(np.shape(data)[-1])
+        return execute(self, data, out)
+
+    monkeypatch.setattr(finufft.Plan, "__init__", spy_init)
+    monkeypatch.setattr(finufft.Plan, "setpts", spy_setpts)
+    monkeypatch.setattr(finufft.Plan, "execute", spy_execute)
+    return calls
+
+
+def test_stats_stream_the_rows_in_chunks_through_one_plan_each(
+    monkeypatch, finufft_calls
+):
+    # A fit's memory does not grow with n: no transform sees more than a
+    # chunk of rows, and each plan (a band of the Gram's rows, the cross
+    # terms) has its points set again for every chunk.
+    X, Y, weights = problem(2, n_samples=600)
+    labels = np.arange(len(X)) % 3
+    fmap = mapping(X)
+    y_offset, s_offset = references(fmap, X, Y)
+    common = {"y_offset": y_offset, "s_offset": s_offset, "n_groups": 3}
+    monkeypatch.setattr(_fourier, "_MAX_FREQUENCIES", 300)
+    n_plans = len(_fourier._pair_bands(30, 300)) + 1
+    whole = fourier_stats(fmap, X, Y, weights, labels, **common)
+    assert finufft_calls["sources"] == [600] * n_plans
+    for calls in finufft_calls.values():
+        calls.clear()
+    monkeypatch.setattr(_fourier, "_CHUNK_POINTS", 128, raising=False)
+    monkeypatch.setattr(_fourier, "_CHUNK_POINTS_PER_FREQUENCY", 0, raising=False)
+    chunked = fourier_stats(fmap, X, Y, weights, labels, **common)
+    assert max(finufft_calls["sources"]) <= 128
+    assert max(finufft_calls["strengths"]) <= 128
+    assert sum(finufft_calls["sources"]) == n_plans * 600  # every row, once a plan
+    assert len(finufft_calls["plans"]) == n_plans
+    for g, e in zip(chunked, whole, strict=True):
+        assert_stats_close(g, e, rtol=1e-13)
+    # Predictions too: blocks of points, as targets.
+    for calls in finufft_calls.values():
+        calls.clear()
+    monkeypatch.setattr(_fourier, "_PREDICT_POINTS", 150)
+    coef, intercept = coefficients(30, 2)
+    fourier_predict(fmap, coef, intercept, X)
+    assert max(finufft_calls["targets"]) <= 150
+    assert sum(finufft_calls["targets"]) == 600
+
+
 def test_pair_bands_cover_the_upper_triangle_once():
     bands = _fourier._pair_bands(50, 97)
     assert bands[0][0] == 0 and bands[-1][1] == 50

@@ -18,10 +18,10 @@ Three parts, each printing markdown tables:
 - ``calibrate``: both backends over a sweep of n (1e3 to 4e6), M (100 to
   4000), 1 to 3 features and 1 or 5 groups, on one thread; fits the cost
   model's constants (non-negative least squares on relative errors), prints
-  them as the dicts of ``rmr_sklearn/_fourier.py``, and checks ``auto`` on the
-  sweep with the fitted and with the shipped constants. Direct runs predicted
-  over ``--max-direct`` seconds are skipped and their time extrapolated (what
-  the model is for).
+  them as the dicts of ``rmr_sklearn/_stats.py`` and ``rmr_sklearn/_fourier.py``,
+  and checks ``auto`` on the sweep with the fitted and with the shipped
+  constants. Direct runs predicted over ``--max-direct`` seconds are skipped
+  and their time extrapolated (what the model is for).
 
     python benchmarks/calibrate_fourier.py accuracy|timing|calibrate [--full]
 
@@ -39,20 +39,19 @@ import numpy as np
 from scipy.optimize import nnls
 from threadpoolctl import threadpool_limits
 
-from rmr_sklearn import _fourier
-from rmr_sklearn._fourier import (
-    choose_backend,
-    direct_seconds,
-    fourier_grid,
-    fourier_predict,
-    fourier_seconds,
-    fourier_stats,
-    point_halfwidth,
-)
+from rmr_sklearn import _fourier, _stats
+from rmr_sklearn._engine import stats_backend
+from rmr_sklearn._fourier import fourier_seconds, fourier_stats, point_halfwidth
+from rmr_sklearn._fourier_eval import fourier_grid, fourier_predict
 from rmr_sklearn._mapping import RandomMappingFeatures, feature_map_of
 from rmr_sklearn._parallel import map_in_threads
 from rmr_sklearn._solve import solve_ridge
-from rmr_sklearn._stats import accumulate_group_stats, accumulate_stats, block_rows
+from rmr_sklearn._stats import (
+    accumulate_group_stats,
+    accumulate_stats,
+    block_rows,
+    direct_seconds,
+)
 from rmr_sklearn.datasets import make_terrain
 
 
@@ -424,13 +423,13 @@ _WIDE = (
 @contextlib.contextmanager
 def cost_constants(direct, fourier):
     """Evaluate the cost model with the given constants (empty: the shipped)."""
-    saved = dict(_fourier._DIRECT_COST), dict(_fourier._FOURIER_COST)
-    _fourier._DIRECT_COST.update(direct)
+    saved = dict(_stats._DIRECT_COST), dict(_fourier._FOURIER_COST)
+    _stats._DIRECT_COST.update(direct)
     _fourier._FOURIER_COST.update(fourier)
     try:
         yield
     finally:
-        _fourier._DIRECT_COST.update(saved[0])
+        _stats._DIRECT_COST.update(saved[0])
         _fourier._FOURIER_COST.update(saved[1])
 
 
@@ -504,7 +503,7 @@ def calibrate(args):
         print(message, flush=True)
 
     direct_constants = fit_constants(
-        [_fourier._direct_work(n, m, 2) for n, m, _ in direct_rows],
+        [_stats._direct_work(n, m, 2) for n, m, _ in direct_rows],
         [seconds for *_, seconds in direct_rows],
     )
     fourier_constants = {}
@@ -589,9 +588,9 @@ def report_auto(label, direct_rows, fourier_rows, direct_constants, fourier_cons
             mark = ""
             if direct is None:
                 direct, mark = predicted_direct, "*"
-            choice = choose_backend(
-                row["feature_map"], row["X"], n_groups=row["n_groups"]
-            )
+            choice = stats_backend(
+                "auto", row["feature_map"], row["X"], n_groups=row["n_groups"]
+            ).name
             ratio = (row["fourier"] if choice == "nufft" else direct) / direct
             if not mark:
                 worst = max(worst, ratio)

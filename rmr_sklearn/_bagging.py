@@ -20,7 +20,6 @@ from rmr_sklearn._base import (
     RMRBase,
     engine_parameters,
     penalty_weights_of,
-    sufficient_stats,
 )
 from rmr_sklearn._compat import (
     HasMethods,
@@ -30,6 +29,7 @@ from rmr_sklearn._compat import (
     routing_enabled,
     validate_params,
 )
+from rmr_sklearn._engine import sufficient_stats
 from rmr_sklearn._mapping import MAPPING_DEFAULTS, feature_map_of
 from rmr_sklearn._parallel import single_threaded_blas, thread_count
 from rmr_sklearn._regressor import RMRegressor, average_of, keeps_stats

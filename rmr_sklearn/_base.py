@@ -33,13 +33,13 @@ from rmr_sklearn._compat import (
     StrOptions,
     check_sample_weight,
 )
-from rmr_sklearn._domain import Domain, bounding_box, merge_boxes
-from rmr_sklearn._fourier import (
-    choose_backend,
-    fourier_applies,
-    fourier_stats,
-    modeled_speedup,
+from rmr_sklearn._domain import (
+    Domain,
+    OutsideDomainWarning,
+    bounding_box,
+    merge_boxes,
 )
+from rmr_sklearn._engine import modeled_speedup, sufficient_stats
 from rmr_sklearn._mapping import (
     BOUNDED_ACTIVATIONS,
     MAPPING_DEFAULTS,
@@ -52,7 +52,6 @@ from rmr_sklearn._mapping import (
 )
 from rmr_sklearn._model import grid_axis, grid_points
 from rmr_sklearn._parallel import current_progress, thread_count
-from rmr_sklearn._stats import accumulate_group_stats, accumulate_stats
 from rmr_sklearn._tune import (
     KFOLD_MAX_ROWS,
     choose_alpha,
@@ -74,7 +73,6 @@ __all__ = [
     "mapping_seed",
     "penalty_for",
     "penalty_weights_of",
-    "sufficient_stats",
     "validate_chunk",
 ]
 
@@ -188,89 +186,6 @@ class TrainingData:
             self.single_target,
             self.is_dask,
         )
-
-
-def sufficient_stats(
-    feature_map,
-    X,
-    Y,
-    sample_weight,
-    labels=None,
-    *,
-    y_offset,
-    s_offset,
-    n_groups=1,
-    algorithm="auto",
-    batch_size=None,
-    n_jobs=None,
-    progress=None,
-):
-    """The statistics of numpy rows: one entry point for every backend.
-
-    Parameters
-    ----------
-    feature_map : FeatureMap
-    X, Y, sample_weight : ndarray
-        Validated rows, 2-d float64 targets and float64 weights.
-    labels : ndarray of shape (n_samples,), default=None
-        The group of each row, in ``[0, n_groups)``; None sums all rows.
-    y_offset, s_offset : ndarray
-        References of the targets and the features.
-    n_groups : int, default=1
-    algorithm : {"auto", "direct", "nufft"}, default="auto"
-        The backend: row blocks on threads (``_stats``), non-uniform FFTs for
-        sin and cos mappings of 1 to 3 features (``_fourier``), or whichever
-        its cost model predicts clearly faster.
-    batch_size, n_jobs, progress
-        As in :func:`~rmr_sklearn._stats.accumulate_stats` (the nufft backend
-        has no blocks: it reports all rows at the end).
-
-    Returns
-    -------
-    stats : list of SufficientStats
-        One per group (one for all rows when ``labels`` is None).
-    """
-    n_threads = thread_count(n_jobs, X.shape[0])
-    if algorithm == "auto":
-        algorithm = choose_backend(
-            feature_map,
-            X,
-            n_targets=Y.shape[1],
-            n_groups=n_groups if labels is not None else 1,
-            n_threads=n_threads,
-        )
-    elif algorithm == "nufft" and not fourier_applies(feature_map):
-        raise ValueError(
-            "algorithm='nufft' computes sin and cos mappings of 1 to 3 input "
-            f"columns; this one has activation={feature_map.activation!r} and "
-            f"{feature_map.n_features} columns. Use algorithm='auto' or 'direct'."
-        )
-    if algorithm == "nufft":
-        stats = fourier_stats(
-            feature_map,
-            X,
-            Y,
-            sample_weight,
-            labels,
-            y_offset=y_offset,
-            s_offset=s_offset,
-            n_groups=n_groups,
-            n_threads=n_threads,
-        )
-        if progress is not None:
-            progress(X.shape[0])
-        return stats
-    common = {
-        "y_offset": y_offset,
-        "s_offset": s_offset,
-        "sample_weight": sample_weight,
-        "batch_size": batch_size,
-        "n_jobs": n_jobs,
-        "progress": progress,
-    }
-    if labels is None:
-        return [accumulate_stats(X, Y, feature_map, **common)]
-    return accumulate_group_stats(X, Y, feature_map, labels, n_groups, **common)
 
 
 def penalty_for(
@@ -724,7 +639,7 @@ class PredictsRows:
                 "training domain (domain_, widened by 5% of its width), where a "
                 "random mapping model follows no data; restrict the query to "
                 "domain_, or mask it (mask_distance).",
-                UserWarning,
+                OutsideDomainWarning,
                 stacklevel=3,
             )
 

@@ -27,23 +27,26 @@ import numpy as np
 from rmr_sklearn._stats import (
     SufficientStats,
     available_memory,
-    block_rows,
     check_gram_fits_memory,
 )
 
 __all__ = [
     "DEFAULT_EPS",
-    "choose_backend",
-    "choose_predict_backend",
-    "direct_seconds",
+    "check_applies",
+    "check_grid_fits",
     "fourier_applies",
-    "fourier_grid",
-    "fourier_predict",
     "fourier_seconds",
     "fourier_stats",
+    "grid_bytes",
     "grid_points",
-    "modeled_speedup",
+    "halfwidth",
+    "import_finufft",
+    "phases_of",
+    "plan_transform",
     "point_halfwidth",
+    "real_part",
+    "standardised_columns",
+    "stats_seconds",
 ]
 
 # finufft's accuracy, relative to the strengths' sum: at 1e-14 the statistics
@@ -77,24 +80,12 @@ _STRENGTH_BYTES = 256 * 2**20
 # (490 MB in one).
 _CHUNK_POINTS = 2**20
 _CHUNK_POINTS_PER_FREQUENCY = 2
-# Points of one prediction plan (about 100 bytes each, with its output).
-_PREDICT_POINTS = 2**20
-# Bytes of one block of the grid evaluation's operands.
-_GRID_BLOCK_BYTES = 32 * 2**20
-
 # finufft chooses its upsampling factor by a speed heuristic that, with several
 # threads in 1-d and 2-d, picks 1.25: at eps=1e-12 that needs a wider kernel
 # than finufft has, and two digits are silently lost. 2.0 reaches any eps and
 # makes the grid's size predictable.
 _UPSAMPLING = 2.0
 
-# Seconds per unit of work on one thread, fitted by benchmarks/calibrate_fourier.py
-# (two runs pooled, on the 2-core development machine).
-_DIRECT_COST = {
-    "call": 1.3e-3,
-    "product": 1.66e-11,  # n M²: the Gram's syrk
-    "feature": 1.38e-8,  # n M: projection, sine, widening, cross terms
-}
 # By number of features (the kernel's work grows as its width to that power):
 # "plan": per plan; "plan_point": per point and plan (sorting, rescaling,
 # phases); "plan_frequency": per frequency and plan (finufft's deconvolution
@@ -127,24 +118,12 @@ _FOURIER_COST = {
         "fft": 7.93e-10,
     },
 }
-# Share of a second thread's speed that the direct backend's Gram products
-# gain (its mapping gains all of it). Measured here, statistics of 35,751 and
-# 200,000 rows at M = 1000 and 2000 on 1 and 2 threads: 0.02 to 0.2 (two
-# hyperthreads share one core's multiply-add units); counting a full second
-# thread had auto pick direct on planet at M=1000, 1.28 s against 0.40 s.
-_DIRECT_PRODUCT_THREAD_GAIN = 0.1
 # Share of a second thread's speed that finufft gains (its spreading and
 # interpolation scale less well than the direct backend's independent blocks).
 _FOURIER_THREAD_GAIN = 0.6
-# nufft is chosen only when predicted this much faster than direct, so that the
-# model's errors never make auto slower than direct...
-_MARGIN = 0.6
-# ... and only when direct would take this long: below it, what nufft saves is
-# a few milliseconds, less than its fixed costs vary from run to run.
-_MIN_DIRECT_SECONDS = 0.1
 
 
-def _import_finufft():
+def import_finufft():
     try:
         import finufft
     except ImportError as error:
@@ -173,7 +152,7 @@ def fourier_applies(feature_map):
     )
 
 
-def _check_applies(feature_map):
+def check_applies(feature_map):
     if not fourier_applies(feature_map):
         raise ValueError(
             "The nufft backend needs the 'sin' or 'cos' activation and 1 to 3 "
@@ -182,7 +161,7 @@ def _check_applies(feature_map):
         )
 
 
-def _standardised_columns(feature_map, X):
+def standardised_columns(feature_map, X):
     """The columns of ``(X - mean) / scale`` in float64, each contiguous (the
     layout finufft takes), one column at a time (no temporary of all of X)."""
     if feature_map.mean is None:
@@ -197,12 +176,12 @@ def _standardised_columns(feature_map, X):
     return columns
 
 
-def _phases(feature_map):
+def phases_of(feature_map):
     """``e^{i b_j}``."""
     return np.exp(1j * feature_map.bias)
 
 
-def _real_part(F, activation):
+def real_part(F, activation):
     """``Im F`` for sin, ``Re F`` for cos, when F carries the phases ``e^{i b}``."""
     return F.imag if activation == "sin" else F.real
 
@@ -210,7 +189,7 @@ def _real_part(F, activation):
 # -- the transform's grid -----------------------------------------------------
 
 
-def _halfwidth(low, high):
+def halfwidth(low, high):
     """finufft's half-width of intervals: about their centre, or about 0 when
     that widens them by less than 10% (finufft then does not re-centre)."""
     low, high = np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64)
@@ -237,7 +216,7 @@ def point_halfwidth(feature_map, X):
     if feature_map.mean is not None:
         low = (low - feature_map.mean) / feature_map.scale
         high = (high - feature_map.mean) / feature_map.scale
-    return _halfwidth(low, high)
+    return halfwidth(low, high)
 
 
 def _gram_halfwidth(weights):
@@ -316,16 +295,16 @@ def grid_points(point_halfwidth, frequency_halfwidth, eps=DEFAULT_EPS):
     return total
 
 
-def _grid_bytes(n_grid, n_trans, n_threads):
+def grid_bytes(n_grid, n_trans, n_threads):
     """Memory of a transform's grids: the type-3 grid and the FFT grid, for
     each of the transforms finufft runs at once (one per thread)."""
     return 2 * 16 * n_grid * min(n_trans, n_threads)
 
 
-def _check_grid_fits(n_grid, n_trans, n_threads, what):
+def check_grid_fits(n_grid, n_trans, n_threads, what):
     """Refuse a transform whose grids would not fit, before finufft allocates
     them."""
-    needed = _grid_bytes(n_grid, n_trans, n_threads)
+    needed = grid_bytes(n_grid, n_trans, n_threads)
     available = available_memory()
     if available is not None and needed > available / 2:
         raise MemoryError(
@@ -339,7 +318,7 @@ def _check_grid_fits(n_grid, n_trans, n_threads, what):
 # -- plans --------------------------------------------------------------------
 
 
-def _plan(finufft, sources, targets, n_trans, eps, n_threads):
+def plan_transform(finufft, sources, targets, n_trans, eps, n_threads):
     """A type-3 plan from the points ``sources`` to the frequencies
     ``targets`` (lists of contiguous columns), for ``n_trans`` strengths."""
     plan = finufft.Plan(
@@ -401,7 +380,7 @@ def _executes(finufft, chunks, targets, strengths, n_trans, eps, n_threads):
     for chunk, sources in chunks:
         if plan is None:
             batch = _batch_size(n_trans, max(len(sources[0]), len(targets[0])))
-            plan = _plan(finufft, sources, targets, batch, eps, n_threads)
+            plan = plan_transform(finufft, sources, targets, batch, eps, n_threads)
         else:
             _set_points(plan, sources, targets)
         for first in range(0, n_trans, batch):
@@ -509,8 +488,8 @@ def fourier_stats(
         When the statistics, or the transform's grid (large for raw
         coordinates of a wide extent), would not fit in memory.
     """
-    finufft = _import_finufft()
-    _check_applies(feature_map)
+    finufft = import_finufft()
+    check_applies(feature_map)
     activation, weights = feature_map.activation, feature_map.weights
     n_samples, n_components, n_targets = X.shape[0], weights.shape[0], Y.shape[1]
     if labels is None:
@@ -521,7 +500,7 @@ def fourier_stats(
     if n_samples == 0:
         return stats
     n_grid = grid_points(point_halfwidth(feature_map, X), _gram_halfwidth(weights), eps)
-    _check_grid_fits(n_grid, n_groups * n_targets, n_threads, "the statistics")
+    check_grid_fits(n_grid, n_groups * n_targets, n_threads, "the statistics")
 
     # Every sum is over the rows, a chunk of them at a time: memory does not
     # grow with n (per row, only the inputs are held).
@@ -539,7 +518,7 @@ def fourier_stats(
     def chunks():
         """``(chunk, standardised columns)``, one chunk at a time."""
         for chunk in row_chunks:
-            yield chunk, _standardised_columns(feature_map, X[chunk])
+            yield chunk, standardised_columns(feature_map, X[chunk])
 
     for chunk in row_chunks:
         Yc = Y[chunk] - y_offset
@@ -554,7 +533,7 @@ def fourier_stats(
             group_stats.sum_y += w @ Yc
             group_stats.yy += w @ (Yc * Yc)
 
-    phases = _phases(feature_map)
+    phases = phases_of(feature_map)
     _add_gram(
         finufft, feature_map, chunks, group_weights, stats, phases, eps, n_threads
     )
@@ -584,7 +563,7 @@ def fourier_stats(
         for k, row in enumerate(F, start=first):
             _from_half_space(row, turned)
             group_stats = stats[k // n_targets]
-            group_stats.cross[:, k % n_targets] += _real_part(row * phases, activation)
+            group_stats.cross[:, k % n_targets] += real_part(row * phases, activation)
     for group_stats in stats:
         group_stats.cross -= np.outer(s_offset, group_stats.sum_y)
     return stats
@@ -651,7 +630,7 @@ def _add_gram(
                 squares = _real_product(row[on_diagonal], phases[diagonal] ** 2)
                 group_stats.gram[diagonal, diagonal] += 0.5 * sign * squares
                 if band == 0:
-                    group_stats.sum_s += _real_part(
+                    group_stats.sum_s += real_part(
                         row[on_diagonal.stop :] * phases, activation
                     )
 
@@ -672,177 +651,7 @@ def _subtract_offset(stats):
     stats.sum_s -= stats.sum_w * offset
 
 
-# -- evaluation ---------------------------------------------------------------
-
-
-def _as_2d_coef(coef, intercept):
-    coef = np.asarray(coef, dtype=np.float64)
-    coef = coef[:, None] if coef.ndim == 1 else coef
-    intercept = np.broadcast_to(np.asarray(intercept, dtype=np.float64), coef.shape[1:])
-    return coef, intercept
-
-
-def fourier_predict(feature_map, coef, intercept, X, *, n_threads=1, eps=DEFAULT_EPS):
-    """``S(X) @ coef + intercept`` of a sin or cos mapping, by non-uniform FFTs.
-
-    A type-3 transform from the M frequencies ``w_j`` (as sources, with
-    strengths ``coef_jt e^{i b_j}``) to the n standardised points: about
-    n + M work instead of n M, in blocks of rows.
-
-    Parameters
-    ----------
-    feature_map : FeatureMap
-        A ``"sin"`` or ``"cos"`` mapping of 1 to 3 features.
-    coef : ndarray of shape (n_components, n_targets) or (n_components,)
-    intercept : ndarray of shape (n_targets,) or float
-    X : ndarray of shape (n_samples, n_features)
-        Validated rows.
-    n_threads : int, default=1
-        finufft's threads.
-    eps : float, default=1e-14
-        finufft's accuracy, relative to ``Σ_j |coef_jt|``.
-
-    Returns
-    -------
-    prediction : ndarray of shape (n_samples, n_targets)
-
-    Raises
-    ------
-    ImportError
-        When finufft is not installed.
-    MemoryError
-        When the transform's grid (large for points far from the training
-        data's scale) would not fit in memory.
-    """
-    finufft = _import_finufft()
-    _check_applies(feature_map)
-    coef, intercept = _as_2d_coef(coef, intercept)
-    n_samples, n_targets = X.shape[0], coef.shape[1]
-    prediction = np.empty((n_samples, n_targets))
-    if n_samples == 0:
-        return prediction
-    weights = feature_map.weights
-    n_grid = grid_points(
-        _halfwidth(weights.min(axis=0), weights.max(axis=0)),
-        point_halfwidth(feature_map, X),
-        eps,
-    )
-    _check_grid_fits(n_grid, n_targets, n_threads, "the prediction")
-    sources = [np.ascontiguousarray(column) for column in weights.T]
-    strengths = np.ascontiguousarray((coef * _phases(feature_map)[:, None]).T)
-    rows = max(1, _PREDICT_POINTS // n_targets)
-    for start in range(0, n_samples, rows):
-        block = slice(start, start + rows)
-        targets = _standardised_columns(feature_map, X[block])
-        plan = _plan(finufft, sources, targets, n_targets, eps, n_threads)
-        F = plan.execute(strengths).reshape(n_targets, -1)
-        prediction[block] = _real_part(F, feature_map.activation).T + intercept
-    return prediction
-
-
-def fourier_grid(feature_map, coef, intercept, xs, ys):
-    """A 2-feature sin or cos model on the grid ``xs`` x ``ys``, exactly.
-
-    The phase separates, ``a_j = u_j(y) + v_j(x)``, and so does its sine:
-    ``sin(u + v) = sin u cos v + cos u sin v`` (``cos(u + v) = cos u cos v -
-    sin u sin v``). The grid is then one real matrix product
-    ``[sin U, cos U] @ [coef · cos V; coef · sin V]`` of inner dimension 2M:
-    (len(xs) + len(ys)) M sines instead of len(xs) len(ys) M, in blocks.
-
-    Parameters
-    ----------
-    feature_map : FeatureMap
-        A ``"sin"`` or ``"cos"`` mapping of 2 features.
-    coef : ndarray of shape (n_components, n_targets) or (n_components,)
-    intercept : ndarray of shape (n_targets,) or float
-    xs : array-like of shape (n_x,)
-        First coordinates of the grid's columns.
-    ys : array-like of shape (n_y,)
-        Second coordinates of the grid's rows.
-
-    Returns
-    -------
-    grid : ndarray of shape (n_targets, n_y, n_x)
-        ``grid[t, i, j]`` is target t's prediction at ``(xs[j], ys[i])``.
-    """
-    if not fourier_applies(feature_map) or feature_map.n_features != 2:
-        raise ValueError(
-            "A separable grid needs a 'sin' or 'cos' mapping of 2 features; got "
-            f"activation={feature_map.activation!r} and "
-            f"{feature_map.n_features} features."
-        )
-    coef, intercept = _as_2d_coef(coef, intercept)
-    n_components, n_targets = coef.shape
-    zx, zy = (np.asarray(axis, dtype=np.float64).ravel() for axis in (xs, ys))
-    if feature_map.mean is not None:
-        zx = (zx - feature_map.mean[0]) / feature_map.scale[0]
-        zy = (zy - feature_map.mean[1]) / feature_map.scale[1]
-    weights, bias = feature_map.weights, feature_map.bias
-    grid = np.empty((n_targets, zy.size, zx.size))
-    # sin: [sin U, cos U] @ [c cos V; c sin V],
-    # cos: [cos U, sin U] @ [c cos V; -c sin V].
-    columns = max(1, _GRID_BLOCK_BYTES // (16 * n_components * n_targets))
-    rows = max(1, _GRID_BLOCK_BYTES // (8 * max(2 * n_components, n_targets * columns)))
-    for x_start in range(0, zx.size, columns):
-        x_block = slice(x_start, x_start + columns)
-        V = np.outer(weights[:, 0], zx[x_block]) + bias[:, None]
-        cos_v, sin_v = np.cos(V), np.sin(V, out=V)
-        if feature_map.activation == "cos":
-            np.negative(sin_v, out=sin_v)
-        right = np.concatenate(
-            [coef.T[:, :, None] * part[None] for part in (cos_v, sin_v)], axis=1
-        )  # (T, 2M, nx): one (2M, nx) right factor per target
-        right = right.transpose(1, 0, 2).reshape(2 * n_components, -1)
-        for y_start in range(0, zy.size, rows):
-            y_block = slice(y_start, y_start + rows)
-            U = np.outer(zy[y_block], weights[:, 1])
-            first, second = (
-                (np.sin(U), np.cos(U))
-                if feature_map.activation == "sin"
-                else (np.cos(U), np.sin(U))
-            )
-            block = np.concatenate([first, second], axis=1) @ right
-            block = block.reshape(-1, n_targets, right.shape[1] // n_targets)
-            grid[:, y_block, x_block] = block.transpose(1, 0, 2)
-    grid += intercept[:, None, None]
-    return grid
-
-
 # -- cost model -----------------------------------------------------------------
-
-
-def _direct_work(n_samples, n_components, n_features):
-    """The direct backend's work, per term of its cost model."""
-    return {
-        "call": 1.0,
-        "product": n_samples * n_components**2,
-        "feature": n_samples * n_components * (1 + n_features / 8),
-    }
-
-
-def direct_seconds(n_samples, n_components, n_features=2, n_threads=1):
-    """Estimated seconds of the direct backend's statistics (float64 rows).
-
-    Parameters
-    ----------
-    n_samples, n_components, n_features : int
-    n_threads : int, default=1
-        Threads of the direct backend, each with a one-thread BLAS (never
-        more than its blocks of rows).
-
-    Returns
-    -------
-    seconds : float
-    """
-    work = _direct_work(n_samples, n_components, n_features)
-    seconds = {term: _DIRECT_COST[term] * units for term, units in work.items()}
-    threads = max(1, min(n_threads, -(-n_samples // block_rows(n_components, 8))))
-    product_threads = 1 + _DIRECT_PRODUCT_THREAD_GAIN * (threads - 1)
-    return (
-        seconds["call"]
-        + seconds["product"] / product_threads
-        + seconds["feature"] / threads
-    )
 
 
 def _fourier_work(n_samples, feature_map, halfwidth, n_targets, n_groups, eps):
@@ -901,113 +710,32 @@ def fourier_seconds(
     return seconds / (1 + _FOURIER_THREAD_GAIN * (n_threads - 1))
 
 
-def _modeled_seconds(feature_map, X, n_targets, n_groups, n_threads, eps):
-    """``(fourier, direct)`` seconds the cost models predict for the
-    statistics of rows ``X``, or None where the Fourier backend cannot run
-    (another activation, no finufft, no rows, or a transform grid too large
-    for memory: raw coordinates of a wide extent). Nothing is allocated."""
+def stats_seconds(
+    feature_map, X, *, n_targets=1, n_groups=1, n_threads=1, eps=DEFAULT_EPS
+):
+    """:func:`fourier_seconds` for the statistics of rows ``X``, or None where
+    this backend cannot compute them (another activation, no finufft, no
+    rows, or a transform grid too large for memory: raw coordinates of a wide
+    extent). Nothing is allocated."""
     if not fourier_applies(feature_map) or X.shape[0] == 0:
         return None
     try:
-        _import_finufft()
+        import_finufft()
     except ImportError:
         return None
-    halfwidth = point_halfwidth(feature_map, X)
-    n_grid = grid_points(halfwidth, _gram_halfwidth(feature_map.weights), eps)
+    point_widths = point_halfwidth(feature_map, X)
+    n_grid = grid_points(point_widths, _gram_halfwidth(feature_map.weights), eps)
     available = available_memory()
     if available is not None and (
-        _grid_bytes(n_grid, n_groups * n_targets, n_threads) > available / 2
+        grid_bytes(n_grid, n_groups * n_targets, n_threads) > available / 2
     ):
         return None
-    fourier = fourier_seconds(
+    return fourier_seconds(
         X.shape[0],
         feature_map,
-        halfwidth,
+        point_widths,
         n_targets=n_targets,
         n_groups=n_groups,
         n_threads=n_threads,
         eps=eps,
     )
-    direct = direct_seconds(
-        X.shape[0], feature_map.n_components, feature_map.n_features, n_threads
-    )
-    return fourier, direct
-
-
-def choose_backend(
-    feature_map, X, *, n_targets=1, n_groups=1, n_threads=1, eps=DEFAULT_EPS
-):
-    """``"nufft"`` where the Fourier backend is predicted clearly faster than
-    the direct one for these rows, else ``"direct"``.
-
-    Parameters
-    ----------
-    feature_map : FeatureMap
-    X : ndarray of shape (n_samples, n_features)
-        Validated rows.
-    n_targets, n_groups, n_threads : int, default=1
-        Targets, groups (folds) and threads of the statistics.
-    eps : float, default=1e-14
-
-    Returns
-    -------
-    backend : {"nufft", "direct"}
-    """
-    seconds = _modeled_seconds(feature_map, X, n_targets, n_groups, n_threads, eps)
-    if seconds is None:
-        return "direct"
-    return "nufft" if _clearly_faster(*seconds) else "direct"
-
-
-def _clearly_faster(fourier, direct):
-    return fourier < _MARGIN * direct and direct > _MIN_DIRECT_SECONDS
-
-
-def modeled_speedup(feature_map, X, *, algorithm="auto", n_threads=1):
-    """How many times faster than direct the statistics of ``X`` are, by the
-    cost models, with the backend ``algorithm`` runs (1 for direct): what a
-    caller budgeting work by a direct fit's cost divides it by."""
-    if algorithm == "direct":
-        return 1.0
-    seconds = _modeled_seconds(feature_map, X, 1, 1, n_threads, DEFAULT_EPS)
-    if seconds is None:
-        return 1.0
-    fourier, direct = seconds
-    if algorithm == "auto" and not _clearly_faster(fourier, direct):
-        return 1.0
-    return max(1.0, direct / fourier)
-
-
-# Prediction by nufft pays off above this much direct work (points x
-# features, about 0.15 s of mapping here) and for M above a few tens: the
-# transform took 0.57 s for 1M points at M=1000 where direct took 14.6 s.
-_PREDICT_MIN_WORK = 1e7
-_PREDICT_MIN_COMPONENTS = 64
-
-
-def choose_predict_backend(feature_map, X, *, n_targets=1, n_threads=1):
-    """``"nufft"`` where :func:`fourier_predict` is clearly faster than
-    mapping the rows (and its grid fits in memory), else ``"direct"``."""
-    n_samples, n_components = X.shape[0], feature_map.n_components
-    if (
-        not fourier_applies(feature_map)
-        or n_samples * n_components < _PREDICT_MIN_WORK
-        or n_components < _PREDICT_MIN_COMPONENTS
-    ):
-        return "direct"
-    try:
-        _import_finufft()
-    except ImportError:
-        return "direct"
-    weights = feature_map.weights
-    n_grid = grid_points(
-        _halfwidth(weights.min(axis=0), weights.max(axis=0)),
-        point_halfwidth(feature_map, X),
-        DEFAULT_EPS,
-    )
-    available = available_memory()
-    if available is not None and (
-        _grid_bytes(n_grid, n_targets, n_threads) > available / 2
-    ):
-        return "direct"
-    return "nufft"

@@ -11,14 +11,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from rmr_sklearn._fourier import (
-    choose_predict_backend,
-    fourier_applies,
-    fourier_grid,
-    fourier_predict,
-)
+from rmr_sklearn._engine import grid_backend, in_blocks, predict_backend
 from rmr_sklearn._mapping import feature_map_of
-from rmr_sklearn._parallel import map_in_threads, thread_count
+from rmr_sklearn._parallel import thread_count
 from rmr_sklearn._solve import RidgePosterior, solve_ridge
 from rmr_sklearn._stats import block_rows
 
@@ -122,21 +117,21 @@ class FittedModel:
         """Predictions at validated numpy rows, (n, T), in X's precision, by
         the backend ``algorithm`` and the rows call for."""
         feature_map = feature_map_of(self.mapping)
-        n_threads = thread_count(n_jobs, X.shape[0])
-        if algorithm == "auto":
-            algorithm = choose_predict_backend(
-                feature_map, X, n_targets=self.n_targets, n_threads=n_threads
-            )
-        if algorithm == "nufft" and fourier_applies(feature_map):
-            return fourier_predict(
-                feature_map, self.coef, self.intercept, X, n_threads=n_threads
-            ).astype(X.dtype, copy=False)
-        coef, intercept = self.coef.astype(X.dtype), self.intercept.astype(X.dtype)
-
-        def predict_block(block):
-            return feature_map(block) @ coef + intercept
-
-        return self._in_blocks(predict_block, X, batch_size, n_jobs)
+        backend = predict_backend(
+            algorithm,
+            feature_map,
+            X,
+            n_targets=self.n_targets,
+            n_threads=thread_count(n_jobs, X.shape[0]),
+        )
+        return backend.predict(
+            feature_map,
+            self.coef,
+            self.intercept,
+            X,
+            n_jobs=n_jobs,
+            batch_size=batch_size,
+        )
 
     def std(self, X, posterior, *, batch_size=None, n_jobs=None):
         """Predictive standard deviations at validated numpy rows, (n, T)."""
@@ -145,36 +140,18 @@ class FittedModel:
         def std_block(block):
             return np.sqrt(posterior.variance(feature_map(block))).astype(X.dtype)
 
-        return self._in_blocks(std_block, X, batch_size, n_jobs)
+        if X.shape[0] == 0:
+            return np.empty((0, self.n_targets), dtype=X.dtype)
+        rows = batch_size or block_rows(feature_map.n_components, X.dtype.itemsize)
+        return in_blocks(std_block, X, rows, n_jobs)
 
     def grid(self, xs, ys, *, algorithm="auto", batch_size=None, n_jobs=None):
         """Predictions on the grid ``xs`` x ``ys``, (T, n_y, n_x): exact
         separable products for sin and cos mappings, else point by point."""
         feature_map = feature_map_of(self.mapping)
-        if fourier_applies(feature_map):
-            return fourier_grid(feature_map, self.coef, self.intercept, xs, ys)
-        values = self.predict(
-            grid_points(xs, ys),
-            algorithm=algorithm,
-            batch_size=batch_size,
-            n_jobs=n_jobs,
+        return grid_backend(feature_map).grid(
+            feature_map, self.coef, self.intercept, xs, ys, n_jobs=n_jobs
         )
-        return as_grid(values, xs, ys)
-
-    def _in_blocks(self, predict_block, X, batch_size, n_jobs):
-        """``predict_block`` over row blocks of X on threads, in row order
-        (bounded memory for predictions of many points)."""
-        rows = batch_size or block_rows(
-            self.mapping.weights_.shape[0], X.dtype.itemsize
-        )
-        starts = range(0, X.shape[0], rows)
-        n_threads = thread_count(n_jobs, len(starts))
-        parts = map_in_threads(
-            lambda start: predict_block(X[start : start + rows]), starts, n_threads
-        )
-        if not parts:
-            return np.empty((0, self.n_targets), dtype=X.dtype)
-        return np.concatenate(parts) if len(parts) > 1 else parts[0]
 
 
 def grid_axis(axis, name):

@@ -25,6 +25,7 @@ __all__ = [
     "accumulate_stats",
     "block_rows",
     "check_gram_fits_memory",
+    "direct_seconds",
 ]
 
 # Rows of one feature block are sized so that the block takes about this much
@@ -442,3 +443,54 @@ def accumulate_group_stats(X, Y, featurize, groups, n_groups, **kwargs):
             )
         )
     return result
+
+
+# -- the direct backend's cost model ---------------------------------------
+
+# Seconds per unit of work on one thread, fitted by benchmarks/calibrate_fourier.py
+# (two runs pooled, on the 2-core development machine).
+_DIRECT_COST = {
+    "call": 1.3e-3,
+    "product": 1.66e-11,  # n M²: the Gram's syrk
+    "feature": 1.38e-8,  # n M: projection, sine, widening, cross terms
+}
+# Share of a second thread's speed that the direct backend's Gram products
+# gain (its mapping gains all of it). Measured here, statistics of 35,751 and
+# 200,000 rows at M = 1000 and 2000 on 1 and 2 threads: 0.02 to 0.2 (two
+# hyperthreads share one core's multiply-add units); counting a full second
+# thread had auto pick direct on planet at M=1000, 1.28 s against 0.40 s.
+_DIRECT_PRODUCT_THREAD_GAIN = 0.1
+
+
+def _direct_work(n_samples, n_components, n_features):
+    """The direct backend's work, per term of its cost model."""
+    return {
+        "call": 1.0,
+        "product": n_samples * n_components**2,
+        "feature": n_samples * n_components * (1 + n_features / 8),
+    }
+
+
+def direct_seconds(n_samples, n_components, n_features=2, n_threads=1):
+    """Estimated seconds of the direct backend's statistics (float64 rows).
+
+    Parameters
+    ----------
+    n_samples, n_components, n_features : int
+    n_threads : int, default=1
+        Threads of the direct backend, each with a one-thread BLAS (never
+        more than its blocks of rows).
+
+    Returns
+    -------
+    seconds : float
+    """
+    work = _direct_work(n_samples, n_components, n_features)
+    seconds = {term: _DIRECT_COST[term] * units for term, units in work.items()}
+    threads = max(1, min(n_threads, -(-n_samples // block_rows(n_components, 8))))
+    product_threads = 1 + _DIRECT_PRODUCT_THREAD_GAIN * (threads - 1)
+    return (
+        seconds["call"]
+        + seconds["product"] / product_threads
+        + seconds["feature"] / threads
+    )

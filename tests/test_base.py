@@ -2,11 +2,9 @@
 
 import numpy as np
 import pytest
-from numpy.testing import assert_allclose
 
 from rmr_sklearn import RMRegressor
-from rmr_sklearn._base import sufficient_stats, validate_chunk
-from rmr_sklearn._mapping import RandomMappingFeatures, feature_map_of
+from rmr_sklearn._base import validate_chunk
 
 
 def _error(func):
@@ -29,16 +27,3 @@ def test_a_chunk_may_have_no_rows_or_no_weight():
     assert X.shape == (0, 2) and Y.shape == (0, 1) and weights.shape == (0,)
     _, _, weights = validate_chunk("RMRegressor", np.ones((3, 2)), np.ones(3), 0.0)
     assert not weights.any()
-
-
-def test_stats_entry_point_returns_one_per_group():
-    rng = np.random.RandomState(0)
-    X, Y = rng.normal(size=(100, 2)), rng.normal(size=(100, 1))
-    featurize = feature_map_of(RandomMappingFeatures(8, random_state=0).fit(X))
-    common = {"y_offset": np.zeros(1), "s_offset": np.zeros(8)}
-    (total,) = sufficient_stats(featurize, X, Y, None, **common)
-    parts = sufficient_stats(
-        featurize, X, Y, None, np.arange(100) % 3, n_groups=3, **common
-    )
-    assert len(parts) == 3
-    assert_allclose((parts[0] + parts[1] + parts[2]).gram, total.gram, rtol=1e-12)

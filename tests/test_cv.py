@@ -130,7 +130,7 @@ def test_non_partition_splits_equal_grid_search(cv, monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("these splits are not a partition of the rows")
 
-    monkeypatch.setattr("rmr_sklearn._base.accumulate_group_stats", refuse)
+    monkeypatch.setattr("rmr_sklearn._engine.accumulate_group_stats", refuse)
     search = RMRegressorCV(
         **GRID,
         weight_scales=RAW_SCALES[:1],

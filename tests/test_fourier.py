@@ -5,14 +5,9 @@ import pytest
 
 pytest.importorskip("finufft")
 
-from rmr_sklearn import _fourier  # noqa: E402
-from rmr_sklearn._fourier import (  # noqa: E402
-    choose_backend,
-    fourier_applies,
-    fourier_grid,
-    fourier_predict,
-    fourier_stats,
-)
+from rmr_sklearn import _fourier, _fourier_eval  # noqa: E402
+from rmr_sklearn._fourier import fourier_applies, fourier_stats  # noqa: E402
+from rmr_sklearn._fourier_eval import fourier_predict  # noqa: E402
 from rmr_sklearn._mapping import (  # noqa: E402
     FeatureMap,
     RandomMappingFeatures,
@@ -180,8 +175,9 @@ def test_stats_stream_the_rows_in_chunks_through_one_plan_each(
     # Predictions too: blocks of points, as targets.
     for calls in finufft_calls.values():
         calls.clear()
-    monkeypatch.setattr(_fourier, "_PREDICT_POINTS", 150)
-    coef, intercept = coefficients(30, 2)
+    monkeypatch.setattr(_fourier_eval, "_PREDICT_POINTS", 150)
+    rng = np.random.default_rng(0)
+    coef, intercept = rng.normal(size=(30, 2)), rng.normal(size=2)
     fourier_predict(fmap, coef, intercept, X)
     assert max(finufft_calls["targets"]) <= 150
     assert sum(finufft_calls["targets"]) == 600
@@ -191,54 +187,6 @@ def test_pair_bands_cover_the_upper_triangle_once():
     bands = _fourier._pair_bands(50, 97)
     assert bands[0][0] == 0 and bands[-1][1] == 50
     assert all(a[1] == b[0] for a, b in zip(bands, bands[1:], strict=False))
-
-
-def coefficients(n_components, n_targets, seed=0):
-    rng = np.random.default_rng(seed)
-    return rng.normal(size=(n_components, n_targets)), rng.normal(size=n_targets)
-
-
-@pytest.mark.parametrize("n_features", [1, 2, 3])
-@pytest.mark.parametrize("activation", ["sin", "cos"])
-def test_predict_equals_direct_evaluation(n_features, activation, monkeypatch):
-    X, _, _ = problem(n_features)
-    fmap = mapping(X, activation=activation)
-    coef, intercept = coefficients(30, 2)
-    X_new = 5e5 + np.random.default_rng(3).uniform(-200, 1200, (500, n_features))
-    expected = fmap(X_new) @ coef + intercept
-    got = fourier_predict(fmap, coef, intercept, X_new, n_threads=2)
-    scale = np.abs(coef).sum()
-    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12 * scale)
-    monkeypatch.setattr(_fourier, "_PREDICT_POINTS", 150)  # blocks of rows
-    blocked = fourier_predict(fmap, coef[:, 0], float(intercept[0]), X_new)
-    np.testing.assert_allclose(blocked[:, 0], expected[:, 0], atol=1e-12 * scale)
-
-
-@pytest.mark.parametrize("activation", ["sin", "cos"])
-def test_grid_equals_direct_evaluation_in_raster_order(activation, monkeypatch):
-    X, _, _ = problem(2)
-    fmap = mapping(X, n_components=25, activation=activation)
-    coef, intercept = coefficients(25, 2)
-    xs = 5e5 + np.linspace(-100, 1100, 13)
-    ys = 5e5 + np.linspace(0, 1000, 7)
-    gx, gy = np.meshgrid(xs, ys)
-    flat = fmap(np.column_stack([gx.ravel(), gy.ravel()])) @ coef + intercept
-    expected = flat.T.reshape(2, len(ys), len(xs))
-    np.testing.assert_allclose(
-        fourier_grid(fmap, coef, intercept, xs, ys), expected, atol=1e-12
-    )
-    monkeypatch.setattr(_fourier, "_GRID_BLOCK_BYTES", 2000)  # blocks of both axes
-    np.testing.assert_allclose(
-        fourier_grid(fmap, coef[:, 0], intercept[0], xs, ys)[0],
-        expected[0],
-        atol=1e-12,
-    )
-
-
-def test_grid_needs_two_features():
-    X, _, _ = problem(3)
-    with pytest.raises(ValueError, match="2 features"):
-        fourier_grid(mapping(X), np.ones(30), 0.0, [0.0], [0.0])
 
 
 def test_applies_to_named_sin_and_cos_of_up_to_three_features():
@@ -263,18 +211,6 @@ def test_missing_finufft_says_how_to_install_it(monkeypatch):
     fmap = mapping(X)
     with pytest.raises(ImportError, match=r'pip install "rmr_sklearn\[fast\]"'):
         fourier_stats(fmap, X, Y, None, y_offset=np.zeros(2), s_offset=np.zeros(30))
-    with pytest.raises(ImportError, match="needs finufft"):
-        fourier_predict(fmap, np.ones(30), 0.0, X)
-    assert choose_backend(fmap, np.repeat(X, 1000, axis=0)) == "direct"
-
-
-def test_backend_choice():
-    rng = np.random.default_rng(0)
-    X = rng.uniform(0, 1e4, (1_000_000, 2))
-    fmap = mapping(X[:1000], n_components=1000, weight_scale=16.0)
-    assert choose_backend(fmap, X) == "nufft"
-    assert choose_backend(fmap, X[:50]) == "direct"  # tiny n: the M² frequencies
-    assert choose_backend(mapping(X[:1000], activation="tanh"), X) == "direct"
 
 
 def test_huge_space_bandwidth_product_means_direct_and_is_refused():
@@ -288,7 +224,7 @@ def test_huge_space_bandwidth_product_means_direct_and_is_refused():
         )
         > 1e9
     )
-    assert choose_backend(fmap, X) == "direct"
+    assert _fourier.stats_seconds(fmap, X) is None  # auto takes direct
     with pytest.raises(MemoryError, match="algorithm='direct'"):
         fourier_stats(
             fmap,

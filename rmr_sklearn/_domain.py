@@ -13,14 +13,29 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["Coverage", "Domain", "bounding_box", "merge_boxes", "outside_share"]
+__all__ = [
+    "Coverage",
+    "Domain",
+    "OutsideDomainWarning",
+    "bounding_box",
+    "merge_boxes",
+    "outside_share",
+]
 
 # Cells along the longer side of the coverage raster: 256 x 256 bits pack into
 # 8 KiB, which a compact model can afford (its own arrays are a few times M).
 COVERAGE_CELLS = 256
 
+# Rows of one block of the coverage's pass over the points.
+_COVERAGE_BLOCK_ROWS = 2**16
+
 # Rows this far outside the training box, in widths of the box, are "far".
 FAR_OUTSIDE = 0.05
+
+
+class OutsideDomainWarning(UserWarning):
+    """Points to predict at lie outside the training domain, where a random
+    mapping model follows no data."""
 
 
 def bounding_box(X):
@@ -73,9 +88,13 @@ class Coverage:
         cell = max(float(width.max()) / COVERAGE_CELLS, np.finfo(np.float64).tiny)
         shape = tuple(int(n) for n in np.maximum(np.ceil(width / cell), 1))
         occupied = np.zeros(shape, dtype=bool)
-        index = np.floor((np.asarray(X, np.float64) - box[:, 0]) / cell).astype(int)
-        index = np.clip(index, 0, np.array(shape) - 1)
-        occupied[index[:, 0], index[:, 1]] = True
+        # In blocks of rows: the cells' indices are 16 bytes a point, and a
+        # fit's memory must not grow with the number of points.
+        for start in range(0, len(X), _COVERAGE_BLOCK_ROWS):
+            block = np.asarray(X[start : start + _COVERAGE_BLOCK_ROWS], np.float64)
+            index = np.floor((block - box[:, 0]) / cell).astype(np.intp)
+            index = np.clip(index, 0, np.array(shape) - 1)
+            occupied[index[:, 0], index[:, 1]] = True
         return cls(box[:, 0].copy(), cell, shape, np.packbits(occupied, axis=None))
 
     def occupied(self):

@@ -1,5 +1,7 @@
 """Tests of the training domain: bounding box and coverage raster."""
 
+import tracemalloc
+
 import numpy as np
 import pytest
 
@@ -52,3 +54,16 @@ def test_merged_coverage_holds_both(points):
     far = merged.distance(np.array([[100.0, 100.0], [900.0, 100.0], [500.0, 100.0]]))
     # Old cells count as points at their centres: within a cell and a half.
     assert far[0] < 1.5 * merged.cell and far[1] < merged.cell and far[2] > 90
+
+
+def test_coverage_memory_does_not_grow_with_the_points():
+    def peak(n):
+        X = np.random.default_rng(0).uniform(size=(n, 2))
+        box = bounding_box(X)
+        tracemalloc.start()
+        Coverage.of_points(X, box)
+        used = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        return used
+
+    assert peak(1_000_000) < 1.2 * peak(250_000)

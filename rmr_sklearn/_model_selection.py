@@ -130,31 +130,63 @@ class BlockKFold(BaseCrossValidator):
 
         Parameters
         ----------
-        X : array-like of shape (n_samples, n_features)
-            Coordinates.
+        X : array-like or dask array of shape (n_samples, n_features)
+            Coordinates. A dask array is labelled chunk by chunk: only its
+            labels come to the client.
 
         Returns
         -------
         labels : ndarray of shape (n_samples,)
         """
-        _, labels = np.unique(self._cells(X), axis=0, return_inverse=True)
-        return labels.ravel()
+        return self._blocks(X)[1]
 
-    def _cells(self, X):
-        """The integer grid coordinates of each row's block."""
-        X = check_array(X, dtype=np.float64)
+    def _blocks(self, X):
+        """The occupied blocks' integer grid coordinates (unique, sorted
+        lexicographically, as ``np.unique(cells, axis=0)`` sorts them) and
+        each row's index into them."""
+        low, side, n_cells, X = self._grid(X)
+        if np.prod(n_cells.astype(np.float64)) >= 2.0**62:
+            # Too many cells for one int64 key per row (many columns of
+            # narrow blocks): label the rows' cells themselves.
+            cells = _cells_of(np.asarray(X), low, side, n_cells)
+            blocks, labels = np.unique(cells, axis=0, return_inverse=True)
+            return blocks, labels.ravel()
+        if hasattr(X, "map_blocks"):
+            keys = X.map_blocks(
+                _keys_of, low, side, n_cells, drop_axis=1, dtype=np.int64
+            ).compute()
+        else:
+            keys = _keys_of(X, low, side, n_cells)
+        unique, labels = np.unique(keys, return_inverse=True)
+        blocks = np.column_stack(np.unravel_index(unique, tuple(n_cells)))
+        return blocks.astype(np.int64), labels.ravel()
+
+    def _grid(self, X):
+        """``(low, side, n_cells, X)``: the grid's origin, its blocks' side
+        and its number of blocks per column, and X checked (a dask array
+        stays one; its bounds are computed chunk by chunk)."""
         if (self.spacing is None) == (self.shape is None):
             raise ValueError(
                 "BlockKFold needs the blocks' size: give spacing (their side, in "
                 "X's units) or shape (blocks per column), not both."
             )
-        low, high = X.min(axis=0), X.max(axis=0)
+        if hasattr(X, "map_blocks") and hasattr(X, "compute"):
+            import dask
+
+            X = X.astype(np.float64).rechunk({1: -1})
+            low, high = dask.compute(X.min(axis=0), X.max(axis=0))
+            if not (np.isfinite(low).all() and np.isfinite(high).all()):
+                raise ValueError("Input X contains NaN or infinity.")
+        else:
+            X = check_array(X, dtype=np.float64)
+            low, high = X.min(axis=0), X.max(axis=0)
         if self.spacing is not None:
             side = np.broadcast_to(
                 np.asarray(self.spacing, dtype=np.float64), low.shape
             )
             if not np.all(side > 0):
                 raise ValueError(f"spacing must be positive; got {self.spacing}.")
+            n_cells = np.floor((high - low) / side).astype(np.int64) + 1
         else:
             counts = np.broadcast_to(np.asarray(self.shape), low.shape)
             if not all(isinstance(c, Integral) and c > 0 for c in counts):
@@ -162,11 +194,8 @@ class BlockKFold(BaseCrossValidator):
                     f"shape must hold positive integers; got {self.shape}."
                 )
             side = np.where(high > low, (high - low) / counts, 1.0)
-        cells = np.floor((X - low) / side).astype(np.int64)
-        if self.shape is not None:
-            # The largest coordinate closes the last block.
-            cells = np.minimum(cells, np.asarray(counts) - 1)
-        return cells
+            n_cells = np.asarray(counts, dtype=np.int64)
+        return low, side, n_cells, X
 
     def _testable_blocks(self, blocks):
         """Which of the occupied ``blocks`` (unique cells, sorted as
@@ -203,8 +232,7 @@ class BlockKFold(BaseCrossValidator):
     def _iter_test_indices(self, X=None, y=None, groups=None):
         if not (isinstance(self.n_splits, Integral) and self.n_splits >= 2):
             raise ValueError(f"n_splits must be an integer >= 2; got {self.n_splits}.")
-        blocks, labels = np.unique(self._cells(X), axis=0, return_inverse=True)
-        labels = labels.ravel()
+        blocks, labels = self._blocks(X)
         sizes = np.bincount(labels)
         testable = self._testable_blocks(blocks)
         n_blocks = int(testable.sum())
@@ -244,6 +272,20 @@ class BlockKFold(BaseCrossValidator):
         n_splits : int
         """
         return self.n_splits
+
+
+def _cells_of(X, low, side, n_cells):
+    """The integer grid coordinates of each row's block; the largest
+    coordinate of a column closes its last block."""
+    cells = np.floor((X - low) / side).astype(np.int64)
+    return np.clip(cells, 0, n_cells - 1)
+
+
+def _keys_of(X, low, side, n_cells):
+    """One int64 per row naming its block, in the order of the blocks'
+    coordinates (C order), so that sorting keys sorts blocks."""
+    cells = _cells_of(X, low, side, n_cells)
+    return np.ravel_multi_index(tuple(cells.T), tuple(n_cells)).astype(np.int64)
 
 
 def _deal_by_size(blocks, sizes, n_splits):

@@ -150,3 +150,34 @@ def test_interior_test_blocks_have_data_on_every_side(points):
         t for _, t in BlockKFold(1.0, n_splits=2, test_blocks="interior").split(line)
     ]
     assert line[np.concatenate(tested_1d)].min() >= 1.0
+
+
+def test_dask_coordinates_are_labelled_chunk_by_chunk(points, monkeypatch):
+    # Bug 13: the splitter called check_array on a dask X, which pulled the
+    # whole array onto the client. Block labels must come from the chunks.
+    da = pytest.importorskip("dask.array")
+    y = np.sin(points[:, 0] / 150) + np.cos(points[:, 1] / 90)
+    folds = BlockKFold(spacing=200.0, random_state=0)
+    expected_splits = list(folds.split(points))
+    expected = RMRegressorCV(
+        n_components=[50], alphas=[1e-2], weight_scales=[2.0, 4.0],
+        cv=folds, random_state=0,
+    ).fit(points, y)
+
+    def whole_array_refused(self, *args, **kwargs):
+        raise AssertionError("the whole dask array was converted to numpy")
+
+    monkeypatch.setattr(da.Array, "__array__", whole_array_refused)
+    X = da.from_array(points, chunks=(700, 2))
+    np.testing.assert_array_equal(folds.block_labels(X), folds.block_labels(points))
+    for (train, test), (train_np, test_np) in zip(
+        folds.split(X), expected_splits, strict=True
+    ):
+        np.testing.assert_array_equal(test, test_np)
+        np.testing.assert_array_equal(train, train_np)
+    search = RMRegressorCV(
+        n_components=[50], alphas=[1e-2], weight_scales=[2.0, 4.0],
+        cv=folds, random_state=0,
+    ).fit(X, da.from_array(y, chunks=700))
+    assert search.best_params_ == expected.best_params_
+    np.testing.assert_allclose(search.coef_, expected.coef_, rtol=1e-8, atol=1e-10)

@@ -18,6 +18,7 @@ _PUBLIC = {
     "RMRegressor": "rmr_sklearn._regressor",
     "RMRegressorCV": "rmr_sklearn._cv",
     "RandomMappingFeatures": "rmr_sklearn._mapping",
+    "TiledRMR": "rmr_sklearn._tiled",
     "reporting_progress": "rmr_sklearn._parallel",
 }
 
@@ -27,6 +28,7 @@ __all__ = [
     "RMRegressor",
     "RMRegressorCV",
     "RandomMappingFeatures",
+    "TiledRMR",
     "__version__",
     "reporting_progress",
 ]

@@ -160,8 +160,11 @@ def test_dask_coordinates_are_labelled_chunk_by_chunk(points, monkeypatch):
     folds = BlockKFold(spacing=200.0, random_state=0)
     expected_splits = list(folds.split(points))
     expected = RMRegressorCV(
-        n_components=[50], alphas=[1e-2], weight_scales=[2.0, 4.0],
-        cv=folds, random_state=0,
+        n_components=[50],
+        alphas=[1e-2],
+        weight_scales=[2.0, 4.0],
+        cv=folds,
+        random_state=0,
     ).fit(points, y)
 
     def whole_array_refused(self, *args, **kwargs):
@@ -176,8 +179,11 @@ def test_dask_coordinates_are_labelled_chunk_by_chunk(points, monkeypatch):
         np.testing.assert_array_equal(test, test_np)
         np.testing.assert_array_equal(train, train_np)
     search = RMRegressorCV(
-        n_components=[50], alphas=[1e-2], weight_scales=[2.0, 4.0],
-        cv=folds, random_state=0,
+        n_components=[50],
+        alphas=[1e-2],
+        weight_scales=[2.0, 4.0],
+        cv=folds,
+        random_state=0,
     ).fit(X, da.from_array(y, chunks=700))
     assert search.best_params_ == expected.best_params_
     np.testing.assert_allclose(search.coef_, expected.coef_, rtol=1e-8, atol=1e-10)

@@ -56,7 +56,7 @@ from scipy.interpolate import RBFInterpolator, griddata
 from sklearn.neighbors import KNeighborsRegressor
 
 from rmr_sklearn import BlockKFold, RMRegressor, RMRegressorCV
-from rmr_sklearn._selection import best_candidate
+from rmr_sklearn._choosing.scoring import best_candidate
 from rmr_sklearn.datasets import load_jacksboro_dem, load_xyz, make_terrain
 
 SEED = 0

@@ -14,7 +14,7 @@ __version__ = "0.2.0"
 # for scikit-learn and scipy.
 _PUBLIC = {
     "BaggedRMR": "rmr_sklearn._bagging",
-    "BlockKFold": "rmr_sklearn._model_selection",
+    "BlockKFold": "rmr_sklearn._choosing.splitters",
     "RMRegressor": "rmr_sklearn._regressor",
     "RMRegressorCV": "rmr_sklearn._cv",
     "RandomMappingFeatures": "rmr_sklearn._mapping",

@@ -15,12 +15,8 @@ from sklearn.utils.metadata_routing import (
 from sklearn.utils.parallel import Parallel, delayed
 from sklearn.utils.validation import check_is_fitted
 
-from rmr_sklearn._base import (
-    DelegatesToFitted,
-    RMRBase,
-    engine_parameters,
-    penalty_weights_of,
-)
+from rmr_sklearn._base import DelegatesToFitted, RMRBase, engine_parameters
+from rmr_sklearn._choosing.penalty import penalty_weights_of
 from rmr_sklearn._compat import (
     HasMethods,
     Interval,
@@ -418,7 +414,7 @@ class BaggedRMR(
         if self.combine == "pooled":
             total = self._pooled_stats(estimator, mapping, data, subsets)
             rows = {}
-            if not data.is_dask:  # for an "auto" alpha by K-fold on few rows
+            if not data.is_dask:  # for an "auto" alpha by leave-one-out
                 X, y, sample_weight = _member_rows(data, None)
                 rows = {"X": X, "y": y, "sample_weight": sample_weight}
             combined = clone(estimator).set_params(random_state=params["random_state"])

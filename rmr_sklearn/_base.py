@@ -14,7 +14,7 @@ the meta-estimators own fitted RMRegressors and delegate to them
 
 import functools
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from numbers import Integral
 
 import numpy as np
@@ -27,6 +27,8 @@ from sklearn.utils.validation import (
     validate_data,
 )
 
+from rmr_sklearn._choosing.penalty import CV_MAX_ROWS, auto_penalty, penalty_rows
+from rmr_sklearn._choosing.weight_scale import plan_search, rule_scale, search_scale
 from rmr_sklearn._compat import (
     ALL_ZERO_WEIGHTS,
     Interval,
@@ -43,7 +45,7 @@ from rmr_sklearn._engine import modeled_speedup, sufficient_stats
 from rmr_sklearn._mapping import (
     BOUNDED_ACTIVATIONS,
     MAPPING_DEFAULTS,
-    block_sizes,
+    bounds_mean_and_scale,
     feature_map_of,
     fitted_mapping,
     mapping_blocks,
@@ -52,14 +54,6 @@ from rmr_sklearn._mapping import (
 )
 from rmr_sklearn._model import grid_axis, grid_points
 from rmr_sklearn._parallel import current_progress, thread_count
-from rmr_sklearn._tune import (
-    KFOLD_MAX_ROWS,
-    choose_alpha,
-    kfold_labels,
-    rule_scale,
-    search_scale,
-    search_share,
-)
 
 __all__ = [
     "DelegatesToFitted",
@@ -67,12 +61,9 @@ __all__ = [
     "PredictsRows",
     "RMRBase",
     "TrainingData",
-    "block_penalty_weights",
     "default_mapping_parameters",
     "engine_parameters",
     "mapping_seed",
-    "penalty_for",
-    "penalty_weights_of",
     "validate_chunk",
 ]
 
@@ -148,6 +139,8 @@ class TrainingData:
     weight and ``box`` the columns' (min, max); they are computed for the
     first fit of a model (``reset=True``), and ``box`` for every numpy batch
     (for a later dask batch, once its values have been checked).
+    ``chosen_penalties`` maps a weight scale to the "auto" penalty that the
+    scale search chose for it on these very rows and features.
     """
 
     X: object
@@ -160,6 +153,7 @@ class TrainingData:
     y_mean: np.ndarray | None = None
     sum_w: float | None = None
     box: np.ndarray | None = None
+    chosen_penalties: dict = field(default_factory=dict)
 
     @property
     def n_samples(self):
@@ -177,6 +171,13 @@ class TrainingData:
         X, y, weight = dask.compute(self.X[rows], self.Y[rows], weight)
         return _finish_rows(X, y, weight, allow_all_zero=True)
 
+    def penalty_rows(self, n_components, random_state):
+        """``(X, Y, sample_weight)`` of the rows an "auto" penalty is scored
+        on (see :func:`~rmr_sklearn._choosing.penalty.penalty_rows`), or
+        None for GCV on the statistics."""
+        rows = penalty_rows(self.n_samples, n_components, mapping_seed(random_state))
+        return None if rows is None else self.rows(rows)
+
     def subset(self, rows):
         """The training rows ``rows`` (numpy data), without moments."""
         return TrainingData(
@@ -188,72 +189,13 @@ class TrainingData:
         )
 
 
-def penalty_for(
-    alpha,
-    featurize,
-    stats,
-    fit_intercept,
-    *,
-    rows=None,
-    seed=0,
-    penalty_weights=None,
-):
-    """The penalty to solve ``stats`` with: ``alpha`` itself, or for "auto"
-    the one chosen by K-fold cross-validation on ``rows`` (numpy ``(X, Y,
-    sample_weight)`` of the rows summed, used when there are at most
-    ``KFOLD_MAX_ROWS``: their features are materialised) or by guarded GCV
-    from the statistics; ``penalty_weights`` as in
-    :func:`~rmr_sklearn._solve.solve_ridge`."""
-    if alpha != "auto":
-        return float(alpha)
-    return _auto_penalty(featurize, stats, fit_intercept, rows, seed, penalty_weights)[
-        0
-    ]
-
-
-def _auto_penalty(featurize, stats, fit_intercept, rows, seed, penalty_weights=None):
-    """``(alpha, score)`` chosen by :func:`~rmr_sklearn._tune.choose_alpha`:
-    cross-validated on ``rows`` when they are few, else GCV on ``stats``."""
-    if rows is None or len(rows[0]) > KFOLD_MAX_ROWS:
-        return choose_alpha(stats, fit_intercept, penalty_weights=penalty_weights)
-    X, Y, sample_weight = rows
-    return choose_alpha(
-        stats,
-        fit_intercept,
-        rows=(featurize(X), Y, sample_weight),
-        folds=kfold_labels(X, Y, seed),
-        penalty_weights=penalty_weights,
-    )
-
-
-def block_penalty_weights(n_components, block_penalty):
-    """Per-feature penalty weights of a mapping of blocks ``n_components``
-    (an int or a sequence, see :func:`~rmr_sklearn._mapping.block_sizes`)
-    whose block k is penalised ``block_penalty[k]`` times the base penalty;
-    None (unit weights) when ``block_penalty`` is None."""
-    if block_penalty is None:
-        return None
-    sizes = block_sizes(n_components)
-    factors = np.atleast_1d(np.asarray(block_penalty, dtype=np.float64)).ravel()
-    if factors.size != len(sizes) or not np.all(np.isfinite(factors) & (factors > 0)):
-        raise ValueError(
-            f"block_penalty must hold one positive factor per block of "
-            f"n_components={n_components!r} ({len(sizes)}); got {block_penalty!r}."
-        )
-    return np.repeat(factors, sizes)
-
-
-def penalty_weights_of(settings):
-    """The per-feature penalty weights of an RMRegressor's parameters
-    ``settings`` (see :func:`block_penalty_weights`), or an error naming
-    what does not fit them."""
-    if settings["block_penalty"] is not None and settings["solver"] == "sgd":
-        raise ValueError(
-            "block_penalty weights the closed-form solution's penalty; "
-            "solver='sgd' has one penalty for every feature. Use a "
-            "closed-form solver (e.g. solver='auto') or block_penalty=None."
-        )
-    return block_penalty_weights(settings["n_components"], settings["block_penalty"])
+def _standardising_scale(data, params):
+    """What the mapping of ``params`` divides X's centred columns by."""
+    if not params["standardize"]:
+        return 1.0
+    if params["input_bounds"] is not None:
+        return bounds_mean_and_scale(params["input_bounds"], data.box.shape[0])[1]
+    return data.x_scale
 
 
 class RMRBase:
@@ -367,12 +309,15 @@ class RMRBase:
             getattr(self, "feature_names_in_", None),
         )
 
-    def _weight_scale_for(self, data, params, fit_intercept, *, search=True):
+    def _weight_scale_for(
+        self, data, params, fit_intercept, *, search=True, fits_served=1.0
+    ):
         """The weight scale to fit with: the parameter's value; for "auto",
         the search over scales scored from the data's own statistics, or the
         rule alone, at least 1 (``search=False``, for SGD, which keeps no
         statistics, and whose steps cannot resolve the nearly constant
-        features of smaller scales)."""
+        features of smaller scales). A search that serves several fits of
+        this size (``fits_served``) may cost as much more."""
         blocks = mapping_blocks(params["n_components"], params["weight_scale"])
         if len(blocks) > 1:
             return tuple(scale for _, scale in blocks)
@@ -399,21 +344,32 @@ class RMRBase:
                 algorithm=engine["algorithm"],
                 n_threads=thread_count(engine["n_jobs"], n_samples),
             )
-        share = search_share(n_samples, n_components, speedup)
-        rng = np.random.RandomState(params["random_state"])
-        rows = np.sort(
-            rng.choice(n_samples, max(2, round(share * n_samples)), replace=False)
+        plan = plan_search(
+            n_samples,
+            n_components,
+            n_features,
+            params["weight_distribution"],
+            total_weight=data.sum_w,
+            standardised_range=(data.box[:, 1] - data.box[:, 0])
+            / _standardising_scale(data, params),
+            cv_max_rows=CV_MAX_ROWS,
+            pass_speedup=speedup,
+            fits_served=fits_served,
         )
+        rows = slice(None)
+        if plan.n_samples < n_samples:
+            rng = np.random.RandomState(params["random_state"])
+            rows = np.sort(rng.choice(n_samples, plan.n_samples, replace=False))
         X, Y, sample_weight = data.rows(rows)
-        m = max(1, round(share * n_components))
+        penalties = {}
 
         def score(scale):
             mapping = self._mapping_for(
-                data, params, n_components=m, weight_scale=scale
+                data, params, n_components=plan.n_components, weight_scale=scale
             )
             featurize = feature_map_of(mapping)
             stats = None
-            if len(rows) > KFOLD_MAX_ROWS:
+            if plan.n_samples > CV_MAX_ROWS:
                 y_offset, s_offset = self._references(data, mapping)
                 (stats,) = sufficient_stats(
                     featurize,
@@ -424,20 +380,18 @@ class RMRBase:
                     s_offset=s_offset,
                     **engine,
                 )
-            return _auto_penalty(
-                featurize,
-                stats,
-                fit_intercept,
-                (X, Y, sample_weight),
-                params["random_state"],
-            )[1]
+            loo_rows = (X, Y, sample_weight) if stats is None else None
+            penalties[scale], value = auto_penalty(
+                featurize, stats, fit_intercept, loo_rows
+            )
+            return value
 
-        best, _ = search_scale(score, start)
-        # At a share of the rows and features the best scale is smaller by
-        # share**(1/d): the finest detail a model resolves grows as
-        # min(n, M)**(1/d) in d dimensions (measured: x sqrt(2) per doubling
-        # of M in 2-d terrain).
-        return best * share ** (-1.0 / n_features)
+        best, _ = search_scale(score, plan.start, plan.ceiling)
+        scale = best * plan.rescale
+        if plan.is_whole(n_samples, n_components):
+            # The search scored the fit's own problem: its penalty is known.
+            data.chosen_penalties[scale] = penalties[best]
+        return scale
 
     @staticmethod
     def _references(data, mapping):

@@ -9,91 +9,41 @@ from numbers import Integral, Real
 import numpy as np
 from scipy.linalg import LinAlgWarning
 from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin
-from sklearn.model_selection import KFold, check_cv
 
 from rmr_sklearn._base import (
     ENGINE_PARAMETER_CONSTRAINTS,
     DelegatesToFitted,
     RMRBase,
-    block_penalty_weights,
     engine_parameters,
 )
-from rmr_sklearn._compat import Interval, StrOptions, fit_context
-from rmr_sklearn._mapping import (
-    MAPPING_DEFAULTS,
-    MAPPING_PARAMETER_CONSTRAINTS,
-    block_sizes,
-    mapping_blocks,
-)
-from rmr_sklearn._model_selection import BlockKFold
-from rmr_sklearn._parallel import thread_count
-from rmr_sklearn._regressor import RMRegressor
-from rmr_sklearn._selection import (
+from rmr_sklearn._choosing.grids import search_grid
+from rmr_sklearn._choosing.penalty import block_penalty_weights
+from rmr_sklearn._choosing.scoring import (
     SCORERS,
     best_candidate,
-    fold_labels,
     gap_rmse,
     grid_positions,
     score_splits,
     search_results,
 )
+from rmr_sklearn._choosing.splitters import (
+    BlockKFold,
+    checked_splits,
+    fold_labels,
+    gap_labels,
+)
+from rmr_sklearn._compat import Interval, StrOptions, fit_context
+from rmr_sklearn._mapping import MAPPING_DEFAULTS, MAPPING_PARAMETER_CONSTRAINTS
+from rmr_sklearn._parallel import thread_count
+from rmr_sklearn._regressor import RMRegressor
 from rmr_sklearn._stats import check_gram_fits_memory
-from rmr_sklearn._tune import rule_scale
 
 __all__ = ["RMRegressorCV"]
-
-# The default search of a multi-scale mapping: the finest block at the
-# one-scale rule's scale times 2**k, each coarser block a ratio below the
-# next; and each block k of B penalised r**(k / (B - 1)) times the first.
-_FINE_STEPS = (-1, 0, 1)
-_BLOCK_RATIOS = (4.0, 16.0)
-_BLOCK_PENALTY_RATIOS = 10.0 ** np.arange(0, 9, 2)
 
 # Spatial folds choose for the holes; the candidates they may choose from are
 # those within 2% of the best RMSE at random gaps (shuffled folds of this
 # many splits), which keeps the accuracy between the samples.
 _SPATIAL_GAP_TOLERANCE = 0.02
-_GAP_SPLITS = 5
-
-
-def _block_structure(n_components):
-    """The block sizes of a multi-scale search (``n_components`` a list
-    holding one sequence of block sizes), else None."""
-    if n_components is None or isinstance(n_components, Integral):
-        return None
-    entries = list(n_components)
-    if not any(np.ndim(entry) > 0 for entry in entries):
-        return None
-    structures = {tuple(block_sizes(entry)) for entry in entries}
-    if len(structures) != 1 or np.ndim(entries[0]) == 0:
-        raise ValueError(
-            "n_components holds block structures: give exactly one, e.g. "
-            "n_components=[(300, 1700)] (one pass per weight scale serves all "
-            f"its penalties); got {n_components!r}. Compare structures with "
-            "separate searches."
-        )
-    return structures.pop()
-
-
-def _grid(values, name, *, integer, positive):
-    """A search grid as a list of Python numbers, or an error naming the fix."""
-    values = np.atleast_1d(np.asarray(values, dtype=object)).ravel().tolist()
-    if not values:
-        raise ValueError(f"{name} is empty: give at least one value to search.")
-    kind = Integral if integer else Real
-    bound = "> 0" if positive else ">= 0"
-    for value in values:
-        if (
-            not isinstance(value, kind)
-            or isinstance(value, bool)
-            or not np.isfinite(value)
-            or (value <= 0 if positive else value < 0)
-        ):
-            raise ValueError(
-                f"{name} must hold {'integers' if integer else 'numbers'} "
-                f"{bound}; got {value!r}."
-            )
-    return [int(v) if integer else float(v) for v in values]
 
 
 class RMRegressorCV(
@@ -389,120 +339,6 @@ class RMRegressorCV(
     def _engine_parameters(self):
         return engine_parameters(self)
 
-    # -- the grid -----------------------------------------------------------
-
-    def _grids(self, data):
-        structure = _block_structure(self.n_components)
-        if structure is not None:
-            return self._block_grids(data, structure)
-        if self.block_penalties is not None:
-            raise ValueError(
-                "block_penalties weight the blocks of a multi-scale mapping; "
-                f"n_components={self.n_components!r} makes one block. Give block "
-                "sizes, e.g. n_components=[(300, 1700)], or block_penalties=None."
-            )
-        if self.n_components is None:
-            # Beyond n features a ridge model only rotates within n dimensions;
-            # the cap keeps the search of small data small. (Weights count as
-            # repeated rows, as everywhere.)
-            top = min(MAPPING_DEFAULTS["n_components"], max(10, round(data.sum_w)))
-            n_components = sorted({max(1, round(top * i / 10)) for i in range(1, 11)})
-        else:
-            n_components = _grid(
-                self.n_components, "n_components", integer=True, positive=True
-            )
-        alphas = self._alphas(data)
-        if self.weight_scales is None:
-            centre = rule_scale(
-                data.sum_w,
-                self.n_features_in_,
-                max(n_components),
-                self.weight_distribution,
-            )
-            weight_scales = [centre * 2.0**k for k in range(-3, 3)]
-        else:
-            weight_scales = _grid(
-                self.weight_scales, "weight_scales", integer=False, positive=True
-            )
-        return {
-            "alpha": alphas,
-            "n_components": n_components,
-            "weight_scale": weight_scales,
-        }
-
-    def _alphas(self, data):
-        if self.alphas is None:
-            return [data.sum_w * 10.0**k for k in range(-5, 3)]
-        return _grid(self.alphas, "alphas", integer=False, positive=False)
-
-    def _block_grids(self, data, structure):
-        """The grid of a multi-scale mapping of blocks ``structure``."""
-        n_blocks = len(structure)
-        if self.weight_scales is None:
-            centre = rule_scale(
-                data.sum_w,
-                self.n_features_in_,
-                sum(structure),
-                self.weight_distribution,
-            )
-            weight_scales = [
-                tuple(
-                    centre * 2.0**step / ratio ** (n_blocks - 1 - k)
-                    for k in range(n_blocks)
-                )
-                for step in _FINE_STEPS
-                for ratio in _BLOCK_RATIOS
-            ]
-        else:
-            weight_scales = [
-                tuple(scale for _, scale in mapping_blocks(structure, entry))
-                for entry in self.weight_scales
-            ]
-        if self.block_penalties is None:
-            exponents = np.arange(n_blocks) / max(n_blocks - 1, 1)
-            block_penalties = [
-                tuple(float(v) for v in ratio**exponents)
-                for ratio in _BLOCK_PENALTY_RATIOS
-            ]
-        else:
-            block_penalties = []
-            for entry in self.block_penalties:
-                block_penalty_weights(structure, entry)  # its errors, if any
-                block_penalties.append(tuple(float(v) for v in np.ravel(entry)))
-        return {
-            "alpha": self._alphas(data),
-            "block_penalty": block_penalties,
-            "n_components": [structure],
-            "weight_scale": weight_scales,
-        }
-
-    def _splits(self, X, y, groups, seed):
-        cv = self.cv
-        if cv is None or isinstance(cv, Integral):
-            # Shuffled, unlike check_cv's KFold: unshuffled folds of rows
-            # stored in spatial order (rasters, scan lines, tiles) are strips
-            # of the terrain, and score extrapolation instead.
-            cv = KFold(5 if cv is None else cv, shuffle=True, random_state=seed)
-        cv = check_cv(cv, y, classifier=False)
-
-        def indices(rows):
-            rows = np.asarray(rows)
-            return np.flatnonzero(rows) if rows.dtype == bool else rows.astype(np.intp)
-
-        splits = [
-            (indices(train), indices(test)) for train, test in cv.split(X, y, groups)
-        ]
-        if not splits:
-            raise ValueError("cv gave no splits; give at least one (train, test).")
-        for k, (train, test) in enumerate(splits):
-            if train.size == 0 or test.size == 0:
-                which = "training" if train.size == 0 else "test"
-                raise ValueError(
-                    f"Split {k} of cv has an empty {which} set; every split needs "
-                    "rows on both sides."
-                )
-        return splits
-
     # -- one weight scale ----------------------------------------------------
 
     def _gap_tolerance(self):
@@ -613,7 +449,17 @@ class RMRegressorCV(
         """What the search does: the grid and its distinct values, the
         mapping's seed, the splits and their fold labels, the gap folds, and
         the memory it needs (refused up front when it would not fit)."""
-        grid = self._grids(data)
+        grid = search_grid(
+            {
+                "n_components": self.n_components,
+                "alphas": self.alphas,
+                "weight_scales": self.weight_scales,
+                "block_penalties": self.block_penalties,
+                "weight_distribution": self.weight_distribution,
+            },
+            self.n_features_in_,
+            data.sum_w,
+        )
         # A multi-scale grid has one block structure and its block penalties.
         structure = grid["n_components"][0] if "block_penalty" in grid else None
         block_penalties = list(dict.fromkeys(grid.get("block_penalty", [None])))
@@ -625,7 +471,8 @@ class RMRegressorCV(
         # One mapping seed for every weight scale, fold and the refit; the
         # default folds are shuffled with it.
         params = self._fit_mapping_parameters()
-        splits = self._splits(
+        splits = checked_splits(
+            self.cv,
             data.X,
             # A dask single target stays 1-d; a numpy one is a column.
             data.Y[:, 0] if data.single_target and data.Y.ndim == 2 else data.Y,
@@ -640,7 +487,7 @@ class RMRegressorCV(
                 "fold's statistics; the splits given overlap or leave rows out."
             )
         tolerance = self._gap_tolerance()
-        gap_labels = None
+        gap_folds = None
         if tolerance is not None:
             if labels is None:
                 raise ValueError(
@@ -649,7 +496,7 @@ class RMRegressorCV(
                     "partition the rows; these splits overlap or leave rows out. "
                     "Use gap_tolerance=None with them."
                 )
-            gap_labels = _gap_labels(data.n_samples, params["random_state"])
+            gap_folds = gap_labels(data.n_samples, params["random_state"])
         plan = _SearchPlan(
             grid,
             structure,
@@ -657,7 +504,7 @@ class RMRegressorCV(
             params,
             splits,
             labels,
-            gap_labels,
+            gap_folds,
             tolerance,
             thread_count(self.n_jobs, len(splits)),
         )
@@ -772,15 +619,6 @@ class RMRegressorCV(
             "predict with; fit it with refit=True, or fit "
             "RMRegressor(**best_params_)."
         )
-
-
-def _gap_labels(n_samples, seed):
-    """The gap fold of every row: shuffled K folds, as the default cv's."""
-    labels = np.empty(n_samples, dtype=np.intp)
-    gap_folds = KFold(min(_GAP_SPLITS, n_samples), shuffle=True, random_state=seed)
-    for g, (_, test) in enumerate(gap_folds.split(np.empty((n_samples, 1)))):
-        labels[test] = g
-    return labels
 
 
 def _summed(parts, *, copy):

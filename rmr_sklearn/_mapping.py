@@ -13,9 +13,9 @@ from sklearn.base import (
 from sklearn.utils import check_random_state
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from rmr_sklearn._choosing.weight_scale import rule_scale
 from rmr_sklearn._compat import Interval, StrOptions, check_sample_weight, fit_context
 from rmr_sklearn._sin import sin_inplace
-from rmr_sklearn._tune import rule_scale
 
 __all__ = [
     "BOUNDED_ACTIVATIONS",

@@ -11,6 +11,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from rmr_sklearn._domain import Domain
 from rmr_sklearn._engine import grid_backend, in_blocks, predict_backend
 from rmr_sklearn._mapping import feature_map_of
 from rmr_sklearn._parallel import thread_count
@@ -21,9 +22,11 @@ __all__ = [
     "COMPACTED",
     "FittedModel",
     "as_grid",
+    "averaged_model",
     "grid_axis",
     "grid_points",
     "solved_model",
+    "state_of_0_2",
 ]
 
 COMPACTED = (
@@ -209,3 +212,86 @@ def solved_model(
         penalty_weights=penalty_weights,
         stats=stats,
     )
+
+
+def averaged_model(models, no_stats_reason):
+    """The FittedModel whose coefficients and intercept are the average of
+    those of ``models``, which share one mapping (the parallel training of
+    Liu et al.). No statistics solve to it; its ``alpha`` is the models'
+    common penalty, or their geometric mean when they differ.
+
+    Parameters
+    ----------
+    models : sequence of FittedModel
+        On the same mapping, with targets of the same shape.
+    no_stats_reason : str
+        Why it has no statistics, as :attr:`FittedModel.no_stats_reason`.
+
+    Returns
+    -------
+    average : FittedModel
+    """
+    first = models[0]
+    alphas = np.array([model.alpha for model in models])
+    alpha = (
+        float(alphas[0])
+        if np.all(alphas == alphas[0])
+        else float(np.exp(np.mean(np.log(alphas))))
+    )
+    return FittedModel(
+        first.mapping,
+        np.mean([model.coef for model in models], axis=0),
+        np.mean([model.intercept for model in models], axis=0),
+        alpha,
+        first.single_target,
+        first.fit_intercept,
+        first.solver,
+        first.domain,
+        penalty_weights=first.penalty_weights,
+        no_stats_reason=no_stats_reason,
+        n_iter=max(model.n_iter for model in models),
+    )
+
+
+def state_of_0_2(state):
+    """The pickled state of an RMRegressor saved by rmr_sklearn 0.2, which
+    kept its fitted model in attributes, with them made one FittedModel
+    (``_fitted``), so that its files still load."""
+    state = dict(state)
+    old = {
+        name: state.pop(name, None)
+        for name in (
+            "mapping_",
+            "coef_",
+            "intercept_",
+            "alpha_",
+            "weight_scale_",
+            "n_iter_",
+            "domain_",
+            "stats_",
+            "_coverage",
+            "_single_target",
+            "_fit_intercept",
+            "_fitted_penalty_weights",
+            "_no_stats_reason",
+            "_sgd_state",
+        )
+    }
+    single_target = old["_single_target"]
+    coef = np.asarray(old["coef_"], dtype=np.float64)
+    state["_fitted"] = FittedModel(
+        old["mapping_"],
+        coef[:, None] if single_target else coef.T,
+        np.atleast_1d(np.asarray(old["intercept_"], dtype=np.float64)),
+        float(old["alpha_"]),
+        single_target,
+        old["_fit_intercept"],
+        "sgd" if old["_sgd_state"] is not None else state["solver"],
+        Domain(np.asarray(old["domain_"]), old["_coverage"]),
+        penalty_weights=old["_fitted_penalty_weights"],
+        stats=old["stats_"],
+        sgd_state=old["_sgd_state"],
+        no_stats_reason=old["_no_stats_reason"],
+        n_iter=old["n_iter_"],
+    )
+    return state

@@ -14,12 +14,9 @@ from rmr_sklearn._base import (
     RMRBase,
     default_mapping_parameters,
     engine_parameters,
-    mapping_seed,
-    penalty_for,
-    penalty_weights_of,
 )
+from rmr_sklearn._choosing.penalty import penalty_for, penalty_weights_of
 from rmr_sklearn._compat import Hidden, Interval, StrOptions, fit_context
-from rmr_sklearn._domain import Domain
 from rmr_sklearn._mapping import (
     MAPPING_DEFAULTS,
     MAPPING_PARAMETER_CONSTRAINTS,
@@ -28,8 +25,10 @@ from rmr_sklearn._mapping import (
 from rmr_sklearn._model import (
     FittedModel,
     as_grid,
+    averaged_model,
     grid_points,
     solved_model,
+    state_of_0_2,
 )
 from rmr_sklearn._sgd import (
     check_sgd_input,
@@ -41,7 +40,6 @@ from rmr_sklearn._sgd import (
 )
 from rmr_sklearn._solve import CLOSED_FORM_SOLVERS
 from rmr_sklearn._stats import block_rows
-from rmr_sklearn._tune import KFOLD_MAX_ROWS
 
 __all__ = ["RMRegressor", "average_of", "keeps_stats"]
 
@@ -133,8 +131,10 @@ class RMRegressor(
         when ``standardize=True``; see :class:`RandomMappingFeatures`.
         ``"auto"`` searches scales sqrt(2) apart, from a rule fitted on the
         defaults suite, scoring each by the penalty criterion below on the
-        data (for large data on a random share of the rows and the same share
-        of the features, the scale then rescaled to the whole); with
+        data (for large data on fewer features, or a random share of the rows
+        and the same share of the features, the scale then rescaled to the
+        whole), never above the scale where uniform weights can no longer fit
+        the data (about 0.85 ``n_components**(1/d)``); with
         ``solver="sgd"``, which keeps no statistics, the rule alone.
     weight_distribution : {"uniform", "normal", "student_t"}, default="uniform"
         Distribution of the random weights; see :class:`RandomMappingFeatures`.
@@ -154,10 +154,12 @@ class RMRegressor(
         on the scale of the summed squared error, as in
         :class:`~sklearn.linear_model.Ridge`. ``"auto"`` chooses it among
         ``r * lambda_max`` for r from 1e-5 to 100 (``lambda_max`` the largest
-        eigenvalue of the centred Gram matrix) by 5-fold cross-validation up
-        to 1000 rows, and by generalised cross-validation from the
-        statistics above (guarded against degrees of freedom near n); it is
-        chosen again at each ``partial_fit``. With ``solver="sgd"`` the same
+        eigenvalue of the centred Gram matrix) by exact leave-one-out
+        cross-validation on up to 1000 rows (a random 1000 of up to 4000,
+        while that is cheaper than a GCV of the statistics: nearly the same
+        absolute penalty serves all rows), else by generalised cross-validation from
+        the statistics (guarded against degrees of freedom near n); it is
+        chosen again, by GCV, at each ``partial_fit``. With ``solver="sgd"`` the same
         objective is used: SGD's per-sample penalty is ``alpha`` divided by the
         (weighted) number of samples seen, and ``"auto"`` is a per-sample
         penalty of 1e-4 (SGDRegressor's default).
@@ -272,9 +274,9 @@ class RMRegressor(
     first batch and the penalty is chosen alike: ``standardize=False`` (or
     ``input_bounds``), a numeric ``weight_scale`` (an "auto" one is chosen on
     the first batch), and a numeric ``alpha`` or an "auto" one on more than
-    1000 rows in all (``partial_fit`` chooses it by GCV on the running
-    statistics, which ``fit`` uses above 1000 rows; up to 1000, ``fit``
-    cross-validates on the rows). With ``standardize=True`` the
+    4000 rows in all (``partial_fit`` chooses it by GCV on the running
+    statistics, which ``fit`` uses from there; below, ``fit`` may
+    cross-validate on the rows). With ``standardize=True`` the
     standardisation is that of the first batch.
 
     :meth:`fit_mapped` fits the model on a mapping and statistics made
@@ -446,7 +448,7 @@ class RMRegressor(
 
     def __setstate__(self, state):
         if "coef_" in state and "_fitted" not in state:
-            state = _state_of_0_2(state)
+            state = state_of_0_2(state)
         super().__setstate__(state)
 
     def compact(self):
@@ -503,21 +505,22 @@ class RMRegressor(
 
     # -- fitting ------------------------------------------------------------
 
-    def _solved(self, mapping, stats, single_target, domain, *, rows=None, seed=0):
-        """The closed-form model of ``stats``: the penalty chosen (for "auto",
-        by K-fold cross-validation on ``rows``, ``(X, Y, sample_weight)`` of
-        the rows summed, when given and few; else by GCV on the statistics),
-        then solved. The one solve of every fit, partial_fit and hook."""
+    def _solved(self, mapping, stats, single_target, domain, *, rows=None, alpha=None):
+        """The closed-form model of ``stats``: the penalty ``alpha``, or
+        this estimator's (for "auto" chosen by leave-one-out on ``rows``,
+        ``(X, Y, sample_weight)`` of the rows summed, when given and few;
+        else by GCV on the statistics), then solved. The one solve of every
+        fit, partial_fit and hook."""
         penalty_weights = self._penalty_weights()
-        alpha = penalty_for(
-            self.alpha,
-            feature_map_of(mapping),
-            stats,
-            self.fit_intercept,
-            rows=rows,
-            seed=seed,
-            penalty_weights=penalty_weights,
-        )
+        if alpha is None:
+            alpha = penalty_for(
+                self.alpha,
+                feature_map_of(mapping),
+                stats,
+                self.fit_intercept,
+                rows=rows,
+                penalty_weights=penalty_weights,
+            )
         return solved_model(
             mapping,
             stats,
@@ -560,7 +563,7 @@ class RMRegressor(
             n_iter=state.n_iter,
         )
 
-    def _fit_on(self, mapping, data, domain, *, stats=None, seed=0):
+    def _fit_on(self, mapping, data, domain, *, stats=None):
         """The model of ``data`` on a fitted ``mapping``: SGD epochs, or the
         solve of ``stats`` (summed here from ``data`` when None); ``domain``
         None is ``data``'s."""
@@ -571,13 +574,16 @@ class RMRegressor(
             return self._sgd_model(mapping, data, None, domain, rng)
         if stats is None:
             (stats,) = self._stats(mapping, data, *self._references(data, mapping))
-        rows = None
-        if self.alpha == "auto" and data.n_samples <= KFOLD_MAX_ROWS:
-            rows = data.rows(slice(None))
+        rows, alpha = None, None
+        if self.alpha == "auto" and self.block_penalty is None:
+            alpha = data.chosen_penalties.get(mapping.weight_scale_)
+        if self.alpha == "auto" and alpha is None:
+            n_components = feature_map_of(mapping).n_components
+            rows = data.penalty_rows(n_components, self.random_state)
         if domain is None:
             domain = self._domain_for(data)
         return self._solved(
-            mapping, stats, data.single_target, domain, rows=rows, seed=seed
+            mapping, stats, data.single_target, domain, rows=rows, alpha=alpha
         )
 
     # -- public API ---------------------------------------------------------
@@ -609,7 +615,7 @@ class RMRegressor(
             data, params, self.fit_intercept, search=self.solver != "sgd"
         )
         mapping = self._mapping_for(data, params, weight_scale=weight_scale)
-        model = self._fit_on(mapping, data, None, seed=params["random_state"])
+        model = self._fit_on(mapping, data, None)
         return self._set_model(model.compact() if keep_stats is False else model)
 
     @fit_context(prefer_skip_nested_validation=True)
@@ -642,10 +648,10 @@ class RMRegressor(
             by other processes or in one pass for many models. None sums them
             from X and y. Closed-form solvers only.
         X, y, sample_weight : array-like, default=None
-            The training rows. With ``stats`` they are optional: when given
-            (and at most 1000 rows), an "auto" alpha is chosen by K-fold
-            cross-validation on them, as ``fit`` does; without, by GCV from
-            the statistics. ``solver="sgd"`` runs its epochs over them.
+            The training rows. With ``stats`` they are optional: when given,
+            an "auto" alpha is chosen by leave-one-out on them as ``fit``
+            does; without, by GCV from the statistics. ``solver="sgd"``
+            runs its epochs over them.
         domain : Domain, default=None
             The training domain to keep; None takes X's. Needed without X.
         single_target : bool, default=None
@@ -672,8 +678,7 @@ class RMRegressor(
             check_sgd_input(self.solver, X)
             self._penalty_weights()
             data = self._validate_training(X, y, sample_weight, reset=True)
-            seed = mapping_seed(self.random_state)
-            model = self._fit_on(mapping, data, domain, stats=stats, seed=seed)
+            model = self._fit_on(mapping, data, domain, stats=stats)
         # The columns are the mapping's: a model fitted on rows without names
         # (a meta-estimator's share of them) takes the names it was fitted on.
         if hasattr(mapping, "feature_names_in_"):
@@ -771,90 +776,13 @@ class RMRegressor(
             )
 
 
-def _state_of_0_2(state):
-    """The state of a model saved by rmr_sklearn 0.2, which kept its fitted
-    model in attributes, as one FittedModel (so its files still load)."""
-    state = dict(state)
-    old = {
-        name: state.pop(name, None)
-        for name in (
-            "mapping_",
-            "coef_",
-            "intercept_",
-            "alpha_",
-            "weight_scale_",
-            "n_iter_",
-            "domain_",
-            "stats_",
-            "_coverage",
-            "_single_target",
-            "_fit_intercept",
-            "_fitted_penalty_weights",
-            "_no_stats_reason",
-            "_sgd_state",
-        )
-    }
-    single_target = old["_single_target"]
-    coef = np.asarray(old["coef_"], dtype=np.float64)
-    state["_fitted"] = FittedModel(
-        old["mapping_"],
-        coef[:, None] if single_target else coef.T,
-        np.atleast_1d(np.asarray(old["intercept_"], dtype=np.float64)),
-        float(old["alpha_"]),
-        single_target,
-        old["_fit_intercept"],
-        "sgd" if old["_sgd_state"] is not None else state["solver"],
-        Domain(np.asarray(old["domain_"]), old["_coverage"]),
-        penalty_weights=old["_fitted_penalty_weights"],
-        stats=old["stats_"],
-        sgd_state=old["_sgd_state"],
-        no_stats_reason=old["_no_stats_reason"],
-        n_iter=old["n_iter_"],
-    )
-    return state
-
-
 def average_of(models, no_stats_reason):
-    """A new fitted RMRegressor whose coefficients and intercept are the
-    average of those of fitted RMRegressors ``models`` that share one mapping
-    (the parallel training of Liu et al.). No statistics solve to it; its
-    ``alpha_`` is the models' common penalty, or their geometric mean when
-    they differ.
-
-    Parameters
-    ----------
-    models : sequence of RMRegressor
-        Fitted on the same ``mapping_``, with targets of the same shape.
-    no_stats_reason : str
-        What ``partial_fit`` and ``return_std`` say of it, after "This
-        RMRegressor".
-
-    Returns
-    -------
-    average : RMRegressor
-        With the parameters of ``models[0]``.
-    """
-    fitted = [model._model() for model in models]
-    first = fitted[0]
-    alphas = np.array([model.alpha for model in fitted])
-    alpha = (
-        float(alphas[0])
-        if np.all(alphas == alphas[0])
-        else float(np.exp(np.mean(np.log(alphas))))
-    )
-    average = FittedModel(
-        first.mapping,
-        np.mean([model.coef for model in fitted], axis=0),
-        np.mean([model.intercept for model in fitted], axis=0),
-        alpha,
-        first.single_target,
-        first.fit_intercept,
-        first.solver,
-        first.domain,
-        penalty_weights=first.penalty_weights,
-        no_stats_reason=no_stats_reason,
-        n_iter=max(model.n_iter for model in fitted),
-    )
+    """A new fitted RMRegressor whose model is the average of those of
+    fitted RMRegressors ``models`` that share one mapping (see
+    :func:`~rmr_sklearn._model.averaged_model`), with the parameters of
+    ``models[0]``; ``no_stats_reason`` is what ``partial_fit`` and
+    ``return_std`` say of it, after "This RMRegressor"."""
+    average = averaged_model([model._model() for model in models], no_stats_reason)
     result = clone(models[0])
     result.n_features_in_ = models[0].n_features_in_
     if hasattr(models[0], "feature_names_in_"):

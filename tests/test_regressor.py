@@ -115,8 +115,8 @@ def test_partial_fit_stream_equals_fit_without_standardisation(data):
 def test_partial_fit_stream_equals_fit_with_auto_alpha_on_many_rows():
     # As the docstring says: without standardisation and with a numeric
     # weight scale, an "auto" alpha is GCV's on the running statistics, which
-    # a fit of more than 1000 rows also uses.
-    X, y = terrain(n=2400)
+    # a fit of more than 4000 rows also uses.
+    X, y = terrain(n=4200)
     params = {"standardize": False, "weight_scale": 6.0, "n_components": 60}
     stream = RMRegressor(**params, random_state=0)
     for rows in np.array_split(np.arange(len(y)), 10):

@@ -5,8 +5,9 @@ import pytest
 from sklearn.metrics import mean_squared_error, r2_score
 from sklearn.model_selection import KFold, LeaveOneGroupOut, ShuffleSplit
 
+from rmr_sklearn._choosing.scoring import SCORERS, score_splits
+from rmr_sklearn._choosing.splitters import fold_labels
 from rmr_sklearn._mapping import RandomMappingFeatures, feature_map_of
-from rmr_sklearn._selection import SCORERS, fold_labels, score_splits
 from rmr_sklearn._solve import residual_sum_of_squares, solve_ridge
 from rmr_sklearn._stats import accumulate_group_stats, accumulate_stats
 

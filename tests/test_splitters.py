@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from rmr_sklearn import BlockKFold, RMRegressorCV
-from rmr_sklearn._selection import fold_labels
+from rmr_sklearn._choosing.splitters import fold_labels
 
 
 @pytest.fixture

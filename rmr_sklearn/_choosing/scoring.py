@@ -1,6 +1,6 @@
-"""Model selection from sufficient statistics: scores of fitted models on rows
-known only by their statistics, cross-validation folds that partition the
-rows, and the scores of a whole (n_components, alpha) grid per split.
+"""Grid scoring from sufficient statistics: scores of fitted models on rows
+known only by their statistics, and the scores of a whole (n_components,
+alpha) grid per split.
 
 A validation fold is scored without its features (DESIGN.md section 3): the
 squared error of a linear model on the rows summed in ``stats`` is a
@@ -19,7 +19,6 @@ from rmr_sklearn._solve import residual_sum_of_squares, ridge_path
 __all__ = [
     "SCORERS",
     "best_candidate",
-    "fold_labels",
     "gap_rmse",
     "grid_positions",
     "per_candidate",
@@ -53,27 +52,6 @@ SCORERS = {
     "neg_root_mean_squared_error": _neg_root_mean_squared_error,
     "r2": _r2,
 }
-
-
-def fold_labels(splits, n_samples):
-    """Test-fold label of every row when the splits partition the rows, else None.
-
-    A partition: no row is in two test sets and every training set is exactly
-    the complement of its test set (rows in no test set, label
-    ``len(splits)``, are in every training set). Then one pass gives every
-    fold's statistics and training statistics are total minus fold.
-    """
-    n_splits = len(splits)
-    labels = np.full(n_samples, n_splits, dtype=np.intp)
-    for k, (_, test) in enumerate(splits):
-        if np.unique(test).size != test.size or np.any(labels[test] != n_splits):
-            return None
-        labels[test] = k
-    for k, (train, _) in enumerate(splits):
-        in_train = np.bincount(train, minlength=n_samples)
-        if not np.array_equal(in_train, labels != k):
-            return None
-    return labels
 
 
 def _score_split(k, train, test, grid, scoring, fit_intercept, return_train):

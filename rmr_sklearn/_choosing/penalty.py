@@ -1,0 +1,306 @@
+"""The ridge penalty: ``alpha="auto"`` and the criteria that score a penalty.
+
+The penalty is chosen on a grid relative to the largest eigenvalue of the
+centred Gram matrix, ``alpha = r * lambda_max`` for r in ``RELATIVE_ALPHAS``:
+the best absolute alpha spans 17 decades across data sets, the relative one
+far less, and the floor ``r >= 1e-5`` keeps the system's condition number
+below 1e5, so that coefficients do not depend on rounding (thread counts, the
+nufft backend) beyond 1e-9 or so. On the suite (``benchmarks/
+bench_defaults.py``) the floor cost at most 0.0005 in R² at the default
+n_components.
+
+Two criteria score a penalty:
+
+- **exact leave-one-out cross-validation in the dual** (``loo_scores``) for
+  small data, whose features can be materialised: one eigendecomposition of
+  the rows' centred kernel serves every penalty. It is exact where GCV is not
+  (on 40 points GCV lost up to 0.08 R² against cross-validation), and it
+  costs one n x n eigendecomposition where 5-fold CV cost five; rows that
+  repeat are merged into one weighted row first, so that a weight counts as
+  repeated rows (scikit-learn's convention) and a row's copies leave
+  together;
+- **generalised cross-validation** (``gcv_scores``) from one eigendecomposition
+  of the centred statistics, for everything else: it equalled the best penalty
+  to four digits on every terrain of the suite. It is guarded (no penalty whose
+  degrees of freedom exceed ``n - sqrt(n)``), which prevents its known failure
+  when the model can interpolate the data.
+
+The eigendecompositions run on one BLAS thread: LAPACK's threaded ``eigh``
+was 6 to 25 times slower than one thread on this project's 2-core machines
+(n = 480 to 2000, ``benchmarks/bench_defaults.py``).
+"""
+
+import numpy as np
+from scipy import linalg
+
+from rmr_sklearn._mapping import block_sizes
+from rmr_sklearn._parallel import single_threaded_blas
+from rmr_sklearn._solve import weighted_system
+
+__all__ = [
+    "CV_MAX_ROWS",
+    "RELATIVE_ALPHAS",
+    "SAMPLED_MAX_ROWS",
+    "auto_penalty",
+    "block_penalty_weights",
+    "choose_alpha",
+    "distinct_rows",
+    "gcv_scores",
+    "loo_scores",
+    "penalty_for",
+    "penalty_rows",
+    "penalty_weights_of",
+]
+
+# alpha / lambda_max, a quarter decade apart; see the module docstring.
+RELATIVE_ALPHAS = 10.0 ** np.arange(-5.0, 2.001, 0.25)
+
+# Up to this many rows the penalty is chosen by leave-one-out on materialised
+# features; above it by guarded GCV from the statistics.
+CV_MAX_ROWS = 1000
+# Up to this many rows, a random CV_MAX_ROWS of them may choose the penalty.
+SAMPLED_MAX_ROWS = 4000
+# A one-thread eigendecomposition costs about this many multiply-adds of a
+# Gram update per m**3; GCV is used where it costs at most this share of the
+# pass that summed its statistics.
+_EIGH_COST = 10.0
+_GCV_SHARE = 0.2
+
+
+def _centred_totals(stats, fit_intercept):
+    """Weighted sums of squares of the targets about their mean (or about 0
+    without an intercept), shape (T,)."""
+    if fit_intercept:
+        return np.maximum(stats.yy - stats.sum_y**2 / stats.sum_w, 0.0)
+    offset = stats.y_offset
+    return stats.yy + 2 * offset * stats.sum_y + stats.sum_w * offset**2
+
+
+def gcv_scores(stats, relative_alphas, fit_intercept, penalty_weights=None):
+    """Guarded generalised cross-validation of ridge penalties, from one
+    eigendecomposition of the centred Gram matrix of ``stats``.
+
+    Parameters
+    ----------
+    stats : SufficientStats
+    relative_alphas : ndarray
+        Penalties relative to the Gram's largest eigenvalue.
+    fit_intercept : bool
+    penalty_weights : ndarray of shape (M,), default=None
+        Per-feature weights of the penalty: the penalties scored are
+        ``alpha * w`` (and lambda_max that of the rescaled system).
+
+    Returns
+    -------
+    alphas : ndarray
+        The absolute penalties scored.
+    scores : ndarray of shape (n_alphas,)
+        GCV estimate of the mean over targets of residual variance / target
+        variance (lower is better); ``inf`` where the penalty's degrees of
+        freedom exceed ``n - sqrt(n)`` (n the total sample weight: weights
+        count as repeated rows).
+    """
+    gram, cross, _, _ = weighted_system(stats, fit_intercept, penalty_weights)
+    with single_threaded_blas():
+        eigenvalues, eigenvectors = linalg.eigh(gram, check_finite=False, driver="evd")
+    lam = np.clip(eigenvalues, 0.0, None)[:, None]
+    alphas = relative_alphas * max(float(lam[-1, 0]), np.finfo(np.float64).tiny)
+    weights = (eigenvectors.T @ cross) ** 2  # (M, T)
+    totals = _centred_totals(stats, fit_intercept)
+    safe_totals = np.where(totals > 0, totals, 1.0)
+    # Weights count as repeated rows (scikit-learn's convention).
+    n_samples = stats.sum_w
+    scores = np.full(len(alphas), np.inf)
+    for i, alpha in enumerate(alphas):
+        df = float((lam / (lam + alpha)).sum()) + fit_intercept
+        if df > n_samples - np.sqrt(n_samples):
+            continue
+        # RSS = total - sum_i p_i^2 (lam_i + 2 alpha) / (lam_i + alpha)^2
+        explained = np.sum(weights * (lam + 2 * alpha) / (lam + alpha) ** 2, axis=0)
+        rss = np.maximum(totals - explained, 0.0)
+        scores[i] = np.mean(rss / safe_totals) / (1.0 - df / n_samples) ** 2
+    return alphas, scores
+
+
+def distinct_rows(X, Y, sample_weight):
+    """The rows with positive weight, each distinct ``(x, y)`` once with the
+    sum of its copies' weights, sorted: a weighted data set and the same data
+    with its rows repeated give the same arrays."""
+    keep = sample_weight > 0
+    values = np.column_stack([X[keep], Y[keep]])
+    unique, inverse = np.unique(values, axis=0, return_inverse=True)
+    weights = np.bincount(inverse.ravel(), weights=sample_weight[keep])
+    n_columns = X.shape[1]
+    return (
+        unique[:, :n_columns].astype(X.dtype, copy=False),
+        unique[:, n_columns:],
+        weights,
+    )
+
+
+def loo_scores(S, Y, sample_weight, relative_alphas, fit_intercept):
+    """Exact leave-one-out cross-validation of ridge penalties on
+    materialised features, in the dual.
+
+    With ``A = D^½ (S - s̄)`` (D the weights, s̄ their mean of the features)
+    the hat matrix is ``q qᵀ + K (K + alpha)⁻¹`` with ``K = A Aᵀ`` and q the
+    intercept's direction ``D^½ 1 / sqrt(sum w)``, so one eigendecomposition
+    of K gives every penalty's residuals e and leverages h, and the held-out
+    residual of row i is ``e_i / (1 - h_ii)``.
+
+    Parameters
+    ----------
+    S : ndarray of shape (n_samples, M)
+        Features.
+    Y : ndarray of shape (n_samples, T)
+        Targets.
+    sample_weight : ndarray of shape (n_samples,)
+        Positive weights.
+    relative_alphas : ndarray
+        Penalties relative to the largest eigenvalue of K.
+    fit_intercept : bool
+
+    Returns
+    -------
+    alphas : ndarray
+        The absolute penalties scored.
+    scores : ndarray of shape (n_alphas,)
+        Mean over targets of the held-out weighted squared error over the
+        targets' weighted sum of squares (lower is better).
+    """
+    S = np.asarray(S, dtype=np.float64)
+    root = np.sqrt(sample_weight)
+    if fit_intercept:
+        total = sample_weight.sum()
+        A = (S - sample_weight @ S / total) * root[:, None]
+        residual = (Y - sample_weight @ Y / total) * root[:, None]
+        intercept_leverage = sample_weight / total
+    else:
+        A, residual, intercept_leverage = S * root[:, None], Y * root[:, None], 0.0
+    with single_threaded_blas():
+        eigenvalues, U = linalg.eigh(A @ A.T, check_finite=False, driver="evd")
+    eigenvalues = np.clip(eigenvalues, 0.0, None)
+    alphas = relative_alphas * max(float(eigenvalues[-1]), np.finfo(np.float64).tiny)
+    projections = U.T @ residual
+    squared = U**2
+    totals = np.sum(residual**2, axis=0)
+    safe_totals = np.where(totals > 0, totals, 1.0)
+    scores = np.empty(len(alphas))
+    for i, alpha in enumerate(alphas):
+        fitted_share = eigenvalues / (eigenvalues + alpha)
+        errors = U @ ((1.0 - fitted_share)[:, None] * projections)
+        leverage = intercept_leverage + squared @ fitted_share
+        held_out = errors / np.maximum(1.0 - leverage, 1e-12)[:, None]
+        scores[i] = np.mean(np.sum(held_out**2, axis=0) / safe_totals)
+    return alphas, scores
+
+
+def choose_alpha(stats, fit_intercept, *, rows=None, penalty_weights=None):
+    """The penalty for statistics ``stats``: leave-one-out on ``rows`` (the
+    materialised ``(S, Y, sample_weight)`` of the rows summed, repeated rows
+    merged: see :func:`distinct_rows`) when given, else guarded GCV from the
+    statistics. With ``penalty_weights`` the penalty of coefficient j is
+    ``alpha * w_j`` (the features are rescaled by ``1 / sqrt(w)``, as in
+    :func:`~rmr_sklearn._solve.weighted_system`).
+
+    Returns
+    -------
+    alpha : float
+    score : float
+        The criterion's value at ``alpha`` (lower is better); comparable
+        between calls of the same kind on the same rows.
+    """
+    if rows is not None:
+        S, Y, sample_weight = rows
+        if penalty_weights is not None:
+            S = S / np.sqrt(penalty_weights)
+        alphas, scores = loo_scores(S, Y, sample_weight, RELATIVE_ALPHAS, fit_intercept)
+    else:
+        alphas, scores = gcv_scores(
+            stats, RELATIVE_ALPHAS, fit_intercept, penalty_weights
+        )
+    if not np.isfinite(scores).any():
+        # Every penalty would fit more degrees of freedom than the data has:
+        # the strongest penalty of the grid.
+        return float(alphas[-1]), np.inf
+    best = int(np.argmin(scores))
+    return float(alphas[best]), float(scores[best])
+
+
+def penalty_rows(n_samples, n_components, seed):
+    """The rows whose leave-one-out scores an "auto" penalty: all of them
+    (a slice) up to ``CV_MAX_ROWS``; a seeded random ``CV_MAX_ROWS`` of up to
+    ``SAMPLED_MAX_ROWS`` while a GCV of the M x M statistics would cost more
+    than a fifth of their pass; None (GCV) beyond.
+
+    A penalty is an absolute ``alpha`` of summed statistics, nearly the same
+    on a share of the rows when the share is not small: the one chosen on
+    1,000 rows was within 0.3% of GCV's test MSE at 2,000 and 4,000 rows of
+    planet and a 2-d sine, and 2-12% better on friedman1 and a DEM sample,
+    where GCV chose too weak a penalty. On 35,751 rows of planet it was 440
+    times GCV's, and the test MSE 1.8 times (``benchmarks/bench_defaults.py``).
+    """
+    if n_samples <= CV_MAX_ROWS:
+        return slice(None)
+    if n_samples > SAMPLED_MAX_ROWS or _EIGH_COST * n_components <= (
+        _GCV_SHARE * n_samples
+    ):
+        return None
+    rng = np.random.RandomState(seed)
+    return np.sort(rng.choice(n_samples, CV_MAX_ROWS, replace=False))
+
+
+def auto_penalty(featurize, stats, fit_intercept, rows=None, penalty_weights=None):
+    """``(alpha, score)`` of :func:`choose_alpha`: leave-one-out on ``rows``
+    (numpy ``(X, Y, sample_weight)``, see :func:`penalty_rows`), their
+    features made by ``featurize``; GCV on ``stats`` when ``rows`` is None."""
+    if rows is None:
+        return choose_alpha(stats, fit_intercept, penalty_weights=penalty_weights)
+    X, Y, sample_weight = distinct_rows(*rows)
+    return choose_alpha(
+        stats,
+        fit_intercept,
+        rows=(featurize(X), Y, sample_weight),
+        penalty_weights=penalty_weights,
+    )
+
+
+def penalty_for(
+    alpha, featurize, stats, fit_intercept, *, rows=None, penalty_weights=None
+):
+    """The penalty to solve ``stats`` with: ``alpha`` itself, or for "auto"
+    the one :func:`auto_penalty` chooses; ``penalty_weights`` as in
+    :func:`~rmr_sklearn._solve.solve_ridge`."""
+    if alpha != "auto":
+        return float(alpha)
+    return auto_penalty(featurize, stats, fit_intercept, rows, penalty_weights)[0]
+
+
+def block_penalty_weights(n_components, block_penalty):
+    """Per-feature penalty weights of a mapping of blocks ``n_components``
+    (an int or a sequence, see :func:`~rmr_sklearn._mapping.block_sizes`)
+    whose block k is penalised ``block_penalty[k]`` times the base penalty;
+    None (unit weights) when ``block_penalty`` is None."""
+    if block_penalty is None:
+        return None
+    sizes = block_sizes(n_components)
+    factors = np.atleast_1d(np.asarray(block_penalty, dtype=np.float64)).ravel()
+    if factors.size != len(sizes) or not np.all(np.isfinite(factors) & (factors > 0)):
+        raise ValueError(
+            f"block_penalty must hold one positive factor per block of "
+            f"n_components={n_components!r} ({len(sizes)}); got {block_penalty!r}."
+        )
+    return np.repeat(factors, sizes)
+
+
+def penalty_weights_of(settings):
+    """The per-feature penalty weights of an RMRegressor's parameters
+    ``settings`` (see :func:`block_penalty_weights`), or an error naming
+    what does not fit them."""
+    if settings["block_penalty"] is not None and settings["solver"] == "sgd":
+        raise ValueError(
+            "block_penalty weights the closed-form solution's penalty; "
+            "solver='sgd' has one penalty for every feature. Use a "
+            "closed-form solver (e.g. solver='auto') or block_penalty=None."
+        )
+    return block_penalty_weights(settings["n_components"], settings["block_penalty"])

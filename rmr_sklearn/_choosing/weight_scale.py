@@ -1,0 +1,231 @@
+"""The weight scale: ``weight_scale="auto"``, a rule and a search.
+
+The rule (:func:`rule_scale`) gives a scale from the data's size alone; the
+search (:func:`search_scale`) moves from it on a grid sqrt(2) apart, each
+scale scored by the penalty criterion of :mod:`~rmr_sklearn._choosing.penalty`
+on the data's own rows. On large data it scores a smaller problem of the same
+kind (:func:`plan_search`): fewer features, or a share of the rows with that
+share of the features, and scales its choice up to the fit's size.
+
+Uniform weights have a ceiling (:func:`scale_ceiling`): above about
+0.85 M**(1/d) on inputs spread over their standardised range, M frequencies
+drawn in ``[-s, s]**d`` leave gaps wider than the data's extent resolves, and
+the model cannot fit even its training rows (measured on DEM windows and a
+3-d function: test RMSE x5-x10 past 0.9 M**(1/d)). The criterion then picks
+a huge penalty and the model is flat; a search that starts or walks there
+returns nonsense (a DEM window chose 62.6 with alpha 6e5: 139 m RMSE
+against 7.8 m at 22), so the search never scores a scale above the ceiling
+of the problem it scores.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "SearchPlan",
+    "plan_search",
+    "rule_scale",
+    "scale_ceiling",
+    "search_scale",
+]
+
+# Scale search: candidates sqrt(2) apart, and a candidate must lower the score
+# by this much (relative) to count as better, so that flat curves stop early.
+_SCALE_STEP = np.sqrt(2.0)
+_MAX_STEPS = 24
+_IMPROVEMENT = 1e-3
+
+# The starting point of the scale search, s = c * sqrt(n) * d**-4 capped at
+# cap * M**(1/d), fitted to the best scales of the suite (9 data sets, and
+# planet, the DEM and a synthetic terrain at 5 subsample sizes and 4 values of
+# M: worst loss 0.010 R² at the rule's scale). In d = 2 the best scale grows as
+# sqrt(M), which is the cap. The search moves from there.
+_SCALE_RULES = {
+    "uniform": (5.66, 0.5, -4.0, 0.7),
+    "normal": (1.19, 2.0 / 3.0, -4.0, 0.5),
+    "student_t": (1.19, 2.0 / 3.0, -4.0, 0.5),
+}
+
+# The ceiling of uniform weights, c * M**(1/d) on inputs whose standardised
+# range is that of a uniform column (2 sqrt(3)); a wider range lowers it.
+_CEILING = 0.85
+_UNIFORM_RANGE = 2.0 * np.sqrt(3.0)
+
+
+def rule_scale(n_samples, n_features, n_components, distribution):
+    """A weight scale from the data's size alone (standardised inputs)."""
+    c, a, b, cap = _SCALE_RULES[distribution]
+    d = max(1, n_features)
+    return float(
+        min(c * max(n_samples, 1) ** a * d**b, cap * n_components ** (1.0 / d))
+    )
+
+
+def scale_ceiling(n_components, distribution, standardised_range):
+    """The largest weight scale worth scoring for ``n_components`` features
+    (see the module docstring), None for weights without one (normal,
+    Student's t: their frequencies thin out gradually).
+
+    Parameters
+    ----------
+    n_components : int
+    distribution : str
+    standardised_range : ndarray of shape (n_features,)
+        Each input column's range over its standard deviation.
+    """
+    if distribution != "uniform":
+        return None
+    spread = np.asarray(standardised_range, dtype=np.float64)
+    spread = np.where(spread > 0, spread, _UNIFORM_RANGE)
+    d = spread.size
+    typical = float(np.exp(np.mean(np.log(spread))))
+    return _CEILING * n_components ** (1.0 / d) * _UNIFORM_RANGE / typical
+
+
+def search_scale(score, start, ceiling=None):
+    """The weight scale, on a grid sqrt(2) apart through ``start``, that
+    minimises ``score(scale)``: ``start`` and its neighbours, then steps in
+    the direction that improves until one does not, never above
+    ``ceiling`` (see :func:`scale_ceiling`). When the ceiling bars the
+    step up from the best scale, the half step below the ceiling is scored
+    too: the best scale of uniform weights is often just under it (0.75 to
+    0.8 M**(1/d) on the DEM's tiles, where the grid through the rule's
+    0.7 M**(1/d) has no point).
+
+    Returns
+    -------
+    scale : float
+    tried : dict
+        Every scale scored, with its score.
+    """
+    tried = {}
+
+    def at(k):
+        scale = float(start * _SCALE_STEP**k)
+        if ceiling is not None and scale > ceiling * (1 + 1e-9):
+            return np.inf
+        if scale not in tried:
+            tried[scale] = score(scale)
+        return tried[scale]
+
+    best_k = 0
+    for direction in (1, -1):
+        k = 0
+        while abs(k) < _MAX_STEPS:
+            k += direction
+            if at(k) < at(best_k) * (1 - _IMPROVEMENT) or (
+                at(k) < at(best_k) and not np.isfinite(at(best_k))
+            ):
+                best_k = k
+            else:
+                break
+        if best_k != 0:
+            break
+    if not np.isfinite(at(best_k + 1)) and np.isfinite(at(best_k + 0.5)):
+        if at(best_k + 0.5) < at(best_k) * (1 - _IMPROVEMENT):
+            best_k += 0.5
+    return float(start * _SCALE_STEP**best_k), tried
+
+
+# Rough costs, in units of one multiply-add of a Gram update: a sine, a
+# one-thread eigendecomposition per n**3 (eigh of 1000 x 1000: 0.35 s, where
+# a 1000**3 product took 0.05 s, on this machine's 2 cores) and a Cholesky
+# factorisation per m**3.
+_SINE_COST = 20.0
+_EIGH_COST = 10.0
+_CHOLESKY_COST = 1.0 / 3.0
+# Scales a search typically scores, and the share of the fit it may cost.
+_TYPICAL_CANDIDATES = 5
+_SEARCH_BUDGET = 0.75
+_MIN_SEARCH_FEATURES = 128
+# Fewer rows make cross-validation scores too noisy to rank scales by.
+_MIN_SEARCH_ROWS = 500
+
+
+def criterion_cost(n_samples, n_components, cv_max_rows, pass_speedup=1.0):
+    """The cost of scoring one scale: leave-one-out on materialised features
+    (at most ``cv_max_rows`` rows), else a statistics pass and GCV."""
+    if n_samples <= cv_max_rows:
+        return (
+            n_samples * n_components * _SINE_COST
+            + n_samples**2 * n_components
+            + _EIGH_COST * n_samples**3
+        )
+    return (
+        n_samples * n_components * (n_components + _SINE_COST) / pass_speedup
+        + _EIGH_COST * n_components**3
+    )
+
+
+@dataclass(frozen=True)
+class SearchPlan:
+    """The problem a weight-scale search scores: ``n_samples`` rows (a random
+    subset when fewer than the data's) with ``n_components`` features, from
+    scale ``start`` and never above ``ceiling``; its best scale times
+    ``rescale`` is the fit's."""
+
+    n_samples: int
+    n_components: int
+    start: float
+    ceiling: float | None
+    rescale: float
+
+    def is_whole(self, n_samples, n_components):
+        """Whether the plan scores the fit's own problem."""
+        return (self.n_samples, self.n_components) == (n_samples, n_components)
+
+
+def plan_search(
+    n_samples,
+    n_components,
+    n_features,
+    distribution,
+    *,
+    total_weight,
+    standardised_range,
+    cv_max_rows,
+    pass_speedup=1.0,
+    fits_served=1.0,
+):
+    """The :class:`SearchPlan` whose typical search costs at most 0.75 of
+    the fits it serves: ``fits_served`` fits of this size (one, or the tiles
+    that share a scale) of a pass, ``pass_speedup`` times faster than a
+    direct one on its backend, and the solve.
+
+    The features go first, down to the rows' number: with fewer rows than
+    features the best scale follows the rows (the rule's sqrt(n) branch), so
+    it is searched at the fit's scale. Then rows and features halve together,
+    keeping at least 500 rows and 128 features, and the best scale found is
+    scaled up by ``(min(n, M) / min(n', M'))**(1/d)``: the finest detail a
+    model resolves grows as min(n, M)**(1/d) in d dimensions (measured:
+    x sqrt(2) per doubling of M in 2-d terrain).
+    """
+    fit = (
+        n_samples * n_components * (n_components + _SINE_COST) / pass_speedup
+        + _CHOLESKY_COST * n_components**3
+    )
+    budget = _SEARCH_BUDGET * fits_served * fit
+
+    def affordable(rows, features):
+        cost = criterion_cost(rows, features, cv_max_rows, pass_speedup)
+        return _TYPICAL_CANDIDATES * cost <= budget
+
+    rows, features = n_samples, n_components
+    floor = max(_MIN_SEARCH_FEATURES, min(rows, n_components))
+    while not affordable(rows, features) and features > floor:
+        features = max(floor, features // 2)
+    while (
+        not affordable(rows, features)
+        and rows // 2 >= _MIN_SEARCH_ROWS
+        and features // 2 >= _MIN_SEARCH_FEATURES
+    ):
+        rows, features = rows // 2, features // 2
+    share = rows / n_samples
+    d = max(1, n_features)
+    rescale = (min(n_samples, n_components) / min(rows, features)) ** (1.0 / d)
+    ceiling = scale_ceiling(features, distribution, standardised_range)
+    start = rule_scale(share * total_weight, d, features, distribution)
+    if ceiling is not None:
+        start = min(start, ceiling)
+    return SearchPlan(rows, features, start, ceiling, rescale)

@@ -1,0 +1,156 @@
+"""Tests of the penalty's choice (alpha="auto")."""
+
+import numpy as np
+import pytest
+from sklearn.linear_model import Ridge
+
+from rmr_sklearn._choosing.penalty import (
+    CV_MAX_ROWS,
+    RELATIVE_ALPHAS,
+    SAMPLED_MAX_ROWS,
+    block_penalty_weights,
+    choose_alpha,
+    distinct_rows,
+    gcv_scores,
+    loo_scores,
+    penalty_rows,
+)
+from rmr_sklearn._mapping import RandomMappingFeatures, feature_map_of
+from rmr_sklearn._stats import accumulate_stats
+
+
+@pytest.fixture
+def features():
+    rng = np.random.RandomState(0)
+    X = rng.uniform(-1, 1, size=(120, 2))
+    Y = np.column_stack([np.sin(3 * X[:, 0]), X[:, 1] ** 2]) + 10
+    Y += 0.1 * rng.normal(size=Y.shape)
+    mapping = RandomMappingFeatures(40, weight_scale=2.0, random_state=0).fit(X)
+    featurize = feature_map_of(mapping)
+    return X, Y, featurize(X), rng.uniform(0.5, 2.0, size=120), featurize
+
+
+def _stats(X, Y, featurize, weights):
+    return accumulate_stats(
+        X,
+        Y,
+        featurize,
+        sample_weight=weights,
+        y_offset=Y.mean(axis=0),
+        s_offset=np.zeros(40),
+    )
+
+
+def test_gcv_scores_equal_the_definition(features):
+    X, Y, S, weights, featurize = features
+    alphas, scores = gcv_scores(
+        _stats(X, Y, featurize, weights), np.array([1e-3, 1e-1, 10.0]), True
+    )
+    root = np.sqrt(weights)[:, None]
+    n = weights.sum()
+    for alpha, score in zip(alphas, scores, strict=True):
+        ridge = Ridge(alpha=alpha).fit(S, Y, sample_weight=weights)
+        rss = np.sum(weights[:, None] * (Y - ridge.predict(S)) ** 2, axis=0)
+        totals = np.sum(
+            weights[:, None] * (Y - np.average(Y, axis=0, weights=weights)) ** 2,
+            axis=0,
+        )
+        centred = (S - np.average(S, axis=0, weights=weights)) * root
+        hat = centred @ np.linalg.solve(
+            centred.T @ centred + alpha * np.eye(40), centred.T
+        )
+        df = np.trace(hat) + 1
+        assert score == pytest.approx(np.mean(rss / totals) / (1 - df / n) ** 2)
+
+
+def test_gcv_refuses_penalties_that_fit_as_many_degrees_of_freedom_as_rows():
+    rng = np.random.RandomState(0)
+    X = rng.uniform(-1, 1, size=(30, 2))
+    Y = rng.normal(size=(30, 1))
+    featurize = feature_map_of(
+        RandomMappingFeatures(200, weight_scale=8.0, random_state=0).fit(X)
+    )
+    stats = accumulate_stats(
+        X, Y, featurize, y_offset=np.zeros(1), s_offset=np.zeros(200)
+    )
+    alphas, scores = gcv_scores(stats, RELATIVE_ALPHAS, True)
+    # With 200 features on 30 rows the small penalties interpolate: refused.
+    assert np.isinf(scores[0]) and np.isfinite(scores[-1])
+    alpha, _ = choose_alpha(stats, True)
+    assert alpha in alphas[np.isfinite(scores)]
+
+
+@pytest.mark.parametrize("fit_intercept", [True, False])
+def test_loo_scores_equal_sklearn_ridge_leaving_each_row_out(features, fit_intercept):
+    X, Y, S, weights, _ = features
+    X, Y, S, weights = X[:40], Y[:40], S[:40], weights[:40]
+    alphas, scores = loo_scores(
+        S, Y, weights, np.array([1e-3, 1e-1, 1.0]), fit_intercept
+    )
+    y_ref = np.average(Y, axis=0, weights=weights) if fit_intercept else 0.0
+    totals = np.sum(weights[:, None] * (Y - y_ref) ** 2, axis=0)
+    for alpha, score in zip(alphas, scores, strict=True):
+        sse = np.zeros(2)
+        for i in range(40):
+            train = np.arange(40) != i
+            ridge = Ridge(alpha=alpha, fit_intercept=fit_intercept).fit(
+                S[train], Y[train], sample_weight=weights[train]
+            )
+            sse += weights[i] * (Y[i] - ridge.predict(S[i : i + 1])[0]) ** 2
+        assert score == pytest.approx(np.mean(sse / totals), rel=1e-7)
+
+
+def test_distinct_rows_make_weights_and_repeats_the_same_problem():
+    rng = np.random.RandomState(0)
+    X, Y = rng.normal(size=(50, 2)), rng.normal(size=(50, 1))
+    weights = rng.randint(0, 4, size=50).astype(float)
+    repeated = np.repeat(np.arange(50), weights.astype(int))
+    merged = distinct_rows(X, Y, weights)
+    from_repeats = distinct_rows(X[repeated], Y[repeated], np.ones(repeated.size))
+    for a, b in zip(merged, from_repeats, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert merged[0].shape[0] == np.count_nonzero(weights)  # zero weights left
+
+
+def test_penalty_rows_are_all_few_rows_a_sample_of_more_and_none_of_many():
+    assert penalty_rows(CV_MAX_ROWS, 2000, seed=0) == slice(None)
+    sample = penalty_rows(4000, 2000, seed=0)
+    assert sample.size == CV_MAX_ROWS and np.all(np.diff(sample) > 0)
+    np.testing.assert_array_equal(sample, penalty_rows(4000, 2000, seed=0))
+    assert not np.array_equal(sample, penalty_rows(4000, 2000, seed=1))
+    # Far more rows than features: GCV of the statistics costs little; and
+    # a share of many rows would choose too strong a penalty.
+    assert penalty_rows(10**6, 2000, seed=0) is None
+    assert penalty_rows(SAMPLED_MAX_ROWS + 1, 2000, seed=0) is None
+
+
+def test_a_penalty_chosen_on_a_sample_of_rows_predicts_as_well_as_gcv():
+    from rmr_sklearn import RMRegressor
+
+    rng = np.random.RandomState(0)
+    X = rng.uniform(-3, 3, size=(3000, 2))
+    y = np.sin(X[:, 0]) * np.cos(X[:, 1]) + 0.1 * rng.normal(size=3000)
+    X_test = rng.uniform(-3, 3, size=(2000, 2))
+    y_test = np.sin(X_test[:, 0]) * np.cos(X_test[:, 1])
+    auto = RMRegressor(n_components=500, weight_scale=3.0, random_state=0).fit(X, y)
+    mapping = feature_map_of(auto.mapping_)
+    stats = accumulate_stats(
+        X, y[:, None], mapping, y_offset=np.array([y.mean()]), s_offset=np.zeros(500)
+    )
+    gcv_alpha, _ = choose_alpha(stats, True)
+    errors = {}
+    for alpha in (auto.alpha_, gcv_alpha):
+        model = RMRegressor(n_components=500, weight_scale=3.0, alpha=alpha)
+        errors[alpha] = np.mean(
+            (model.set_params(random_state=0).fit(X, y).predict(X_test) - y_test) ** 2
+        )
+    assert errors[auto.alpha_] <= 1.05 * errors[gcv_alpha]
+
+
+def test_block_penalty_weights_repeat_each_block_factor():
+    np.testing.assert_array_equal(
+        block_penalty_weights((2, 3), (1.0, 10.0)), [1, 1, 10, 10, 10]
+    )
+    assert block_penalty_weights(5, None) is None
+    with pytest.raises(ValueError, match="one positive factor per block"):
+        block_penalty_weights((2, 3), (1.0,))

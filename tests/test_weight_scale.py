@@ -1,0 +1,117 @@
+"""Tests of the weight scale's choice (weight_scale="auto")."""
+
+import numpy as np
+import pytest
+
+from rmr_sklearn import RMRegressor
+from rmr_sklearn._choosing.weight_scale import (
+    plan_search,
+    rule_scale,
+    scale_ceiling,
+    search_scale,
+)
+
+
+def test_rule_scale_grows_with_rows_and_is_capped_by_features():
+    small = rule_scale(50, 2, 2000, "uniform")
+    large = rule_scale(5000, 2, 2000, "uniform")
+    assert small < large
+    assert rule_scale(10**8, 2, 2000, "uniform") == pytest.approx(0.7 * np.sqrt(2000))
+    assert rule_scale(5000, 10, 2000, "uniform") < large
+    assert rule_scale(5000, 2, 2000, "normal") != large
+
+
+@pytest.mark.parametrize("start", [0.1, 2.0, 64.0])
+def test_search_scale_walks_to_the_minimum_on_a_sqrt2_grid(start):
+    best, tried = search_scale(lambda s: (np.log2(s) - 3.0) ** 2 + 1.0, start)
+    assert best == pytest.approx(8.0, rel=0.42)  # within a step of sqrt(2)
+    # It only scores scales on its way, and a step beyond.
+    low, high = min(best, start), max(best, start)
+    assert min(tried) >= low / 1.42 and max(tried) <= high * 1.42
+
+
+def test_search_scale_stops_on_a_plateau():
+    best, tried = search_scale(lambda s: 1.0, 3.0)
+    assert best == 3.0 and len(tried) == 3
+
+
+def test_search_scale_never_scores_above_its_ceiling():
+    # A score that keeps falling with the scale, as past the ceiling of
+    # uniform weights a flat model's score may, by noise.
+    best, tried = search_scale(lambda s: 1.0 / s, 2.0, ceiling=5.0)
+    assert max(tried) <= 5.0 and best == pytest.approx(4.0 * 2**0.25)
+
+
+def test_the_ceiling_of_uniform_weights_follows_features_and_spread():
+    uniform_range = np.full(2, 2 * np.sqrt(3))
+    ceiling = scale_ceiling(1000, "uniform", uniform_range)
+    assert ceiling == pytest.approx(0.85 * np.sqrt(1000))
+    assert scale_ceiling(4000, "uniform", uniform_range) == pytest.approx(2 * ceiling)
+    # Inputs spread wider in standard deviations (clusters and outliers).
+    assert scale_ceiling(1000, "uniform", 2 * uniform_range) == pytest.approx(
+        ceiling / 2
+    )
+    assert scale_ceiling(1000, "normal", uniform_range) is None
+
+
+def _plan(n_samples, n_components=2000, n_features=2):
+    return plan_search(
+        n_samples,
+        n_components,
+        n_features,
+        "uniform",
+        total_weight=float(n_samples),
+        standardised_range=np.full(n_features, 2 * np.sqrt(3)),
+        cv_max_rows=1000,
+    )
+
+
+def test_small_data_is_searched_with_as_many_features_as_rows():
+    plan = _plan(600)
+    assert (plan.n_samples, plan.n_components) == (600, 600)
+    assert plan.rescale == 1.0 and not plan.is_whole(600, 2000)
+    assert _plan(100).n_samples == 100
+
+
+def test_large_data_is_searched_on_a_share_scaled_back_up():
+    plan = _plan(100_000)
+    share = plan.n_samples / 100_000
+    assert share < 1 and plan.n_components == round(share * 2000)
+    assert plan.rescale == pytest.approx(share**-0.5)
+    # The search starts at the rule's scale of the problem it scores, under
+    # that problem's ceiling.
+    assert plan.start == rule_scale(share * 100_000, 2, plan.n_components, "uniform")
+    assert plan.start <= plan.ceiling < 0.9 * np.sqrt(plan.n_components)
+
+
+@pytest.mark.parametrize("window", [0, 1])
+def test_auto_scale_is_not_fooled_by_a_window_of_the_dem(window):
+    # Two windows of the jacksboro DEM where the search, scoring a quarter
+    # of the rows and features from the full problem's starting scale,
+    # walked past the ceiling: 62.6 and 88.5, test RMSE 139 m and 90 m
+    # against 7.8 m and 9.5 m at about 22.
+    pytest.importorskip("matplotlib")
+    from sklearn.model_selection import train_test_split
+
+    from rmr_sklearn.datasets import load_jacksboro_dem
+
+    dem = load_jacksboro_dem()
+    X, _, y, _ = train_test_split(dem.data, dem.target, test_size=0.3, random_state=0)
+    low, high, seed = [
+        ((-1248, -1321), (6238, 6607), 0),
+        ((3743, 25106), (11229, 33035), 36),
+    ][window]
+    inside = np.all((X >= low) & (X <= high), axis=1)
+    model = RMRegressor(n_components=1000, random_state=seed)
+    model.fit(X[inside], y[inside])
+    assert model.weight_scale_ < 0.9 * np.sqrt(1000)
+    assert model.alpha_ < 1e3
+
+
+def test_search_scale_tries_the_half_step_under_its_ceiling():
+    # The best scale lies between the grid's last point and the ceiling.
+    best, tried = search_scale(lambda s: abs(np.log(s / 4.6)), 2.0, ceiling=5.0)
+    assert best == pytest.approx(2.0 * 2**1.25) and max(tried) <= 5.0
+    # Not when the best is well below the ceiling.
+    best, tried = search_scale(lambda s: abs(np.log(s / 1.5)), 2.0, ceiling=50.0)
+    assert best == pytest.approx(np.sqrt(2.0)) and len(tried) == 4

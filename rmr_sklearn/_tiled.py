@@ -33,6 +33,7 @@ from rmr_sklearn._mapping import (
     MAPPING_DEFAULTS,
     block_sizes,
     feature_map_of,
+    fitted_mapping,
     weighted_mean_and_scale,
 )
 from rmr_sklearn._parallel import single_threaded_blas, thread_count
@@ -60,6 +61,9 @@ _MAX_STATS_BYTES = 2**30
 # is smallest, the same for numpy and dask data; all rows when fewer.
 _SAMPLE_ROWS_PER_FEATURE = 8
 _MAX_SEED = np.iinfo(np.int32).max
+# An "auto" weight scale is searched on this many of the fullest tiles, and
+# their median serves all.
+_PROBE_TILES = 3
 # Only 1 to 3 coordinate columns are tiled; more are fitted as one tile.
 _MAX_TILED_COLUMNS = 3
 
@@ -136,8 +140,9 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
         The model of each tile, in the order of ``tiling_.indices()`` (the
         last column fastest); None for a tile that uses the coarse model.
     coarse_ : RMRegressor or None
-        The model of all rows, for tiles with too few rows; None with one
-        tile.
+        The model of all rows, for tiles with too few rows (and the whole
+        model of data too small for a tile); None when every tile has a
+        model of its own.
     n_tiles_ : int
         Tiles with a model of their own.
     n_coefficients_ : int
@@ -219,6 +224,13 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
             "random_state": self.random_state,
         }
 
+    def _mapping_for(self, data, params, **overrides):
+        # The tiles' models predict the validated arrays of this estimator,
+        # which has the column names: theirs have none.
+        return fitted_mapping(
+            {**params, **overrides}, self.n_features_in_, data.x_mean, data.x_scale
+        )
+
     def _engine_parameters(self):
         # Each tile's engine runs on one thread; the tiles share n_jobs.
         return {**engine_parameters(self._get_estimator()), "n_jobs": 1}
@@ -274,6 +286,8 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
             max(1, int(round(w / s))) if w > 0 and s > 0 else 1
             for w, s in zip(width, side, strict=True)
         ]
+        if isinstance(self.tile_size, str):
+            counts = _counts_within(width, side, n_tiles)
         return Tiling.over(box, counts, self.overlap)
 
     def _tiles_of(self, data, tiling, seed, sample_size):
@@ -293,11 +307,10 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
             )
         return tiles
 
-    def _tile_mapping(self, estimator, data, tile, seed):
-        """``(n_components, mapping, sample)`` of a tile: its features (fewer
-        for a sparse tile), its mapping, standardised by its support, with the
-        weight scale chosen on its sample; None for a tile too sparse for a
-        model of its own."""
+    def _tile_parameters(self, estimator, tile, seed):
+        """The mapping parameters of a tile: its features (fewer for a
+        sparse tile), standardised by its support; None for a tile too
+        sparse for a model of its own."""
         n_components = estimator.n_components
         if isinstance(n_components, Integral):
             n_components = min(n_components, tile.n_rows // _POINTS_PER_COEFFICIENT)
@@ -305,23 +318,50 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
                 return None
         elif tile.n_rows < _POINTS_PER_COEFFICIENT * sum(block_sizes(n_components)):
             return None
-        sample = _sample_data(data, tile)
-        params = {
+        return {
             **self._mapping_parameters(),
             "n_components": n_components,
             "input_bounds": tile.support,
             "random_state": seed,
         }
-        weight_scale = self._weight_scale_for(sample, params, estimator.fit_intercept)
-        mapping = self._mapping_for(sample, params, weight_scale=weight_scale)
-        return n_components, mapping, sample
 
-    def _fit_tile(self, estimator, data, tile, seed):
+    def _shared_scale(self, estimator, data, tiles, seeds):
+        """The weight scale of every tile: the estimator's, or for "auto" the
+        median of the scales searched on the fullest tiles (at most
+        ``_PROBE_TILES``), each search given the budget of the tiles it
+        serves. Tiles of one size standardised by their supports share their
+        best scale (on the DEM's 64 tiles, within a sqrt(2) step: 0.75 to 0.8
+        n_components**(1/d)), and one search at full size chooses it better
+        than one per tile on a share of its rows and features."""
+        if estimator.weight_scale != "auto" or not tiles:
+            return estimator.weight_scale
+        fullest = sorted(tiles, key=lambda tile: -tile.n_rows)[:_PROBE_TILES]
+        scales = []
+        for tile in fullest:
+            params = self._tile_parameters(estimator, tile, seeds[tile.index])
+            if params is None:
+                continue
+            scales.append(
+                self._weight_scale_for(
+                    _sample_data(data, tile),
+                    params,
+                    estimator.fit_intercept,
+                    fits_served=len(tiles),
+                )
+            )
+        return float(np.median(scales)) if scales else "auto"
+
+    def _fit_tile(self, estimator, data, tile, seed, weight_scale):
         """A tile's model from the rows of its support (numpy data)."""
-        planned = self._tile_mapping(estimator, data, tile, seed)
-        if planned is None:
+        params = self._tile_parameters(estimator, tile, seed)
+        if params is None:
             return None
-        n_components, mapping, sample = planned
+        sample = _sample_data(data, tile)
+        if weight_scale == "auto":
+            weight_scale = self._weight_scale_for(
+                sample, params, estimator.fit_intercept
+            )
+        mapping = self._mapping_for(sample, params, weight_scale=weight_scale)
         X, Y, sample_weight = data.rows(tile.rows)
         y_offset, s_offset = self._references(sample, mapping)
         (stats,) = sufficient_stats(
@@ -335,7 +375,7 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
         )
         return self._tile_model(
             estimator,
-            n_components,
+            params["n_components"],
             mapping,
             stats,
             tile,
@@ -412,23 +452,24 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
         tiles = self._tiles_of(data, tiling, int(rng.randint(_MAX_SEED)), sample_size)
         seeds = rng.randint(_MAX_SEED, size=tiling.n_tiles + 1)
         flat = {index: k for k, index in enumerate(tiling.indices())}
+        tile_seeds = {tile.index: int(seeds[flat[tile.index]]) for tile in tiles}
+        weight_scale = self._shared_scale(estimator, data, tiles, tile_seeds)
         fitted = self._in_parallel(
             self._fit_tile,
-            [(estimator, data, tile, int(seeds[flat[tile.index]])) for tile in tiles],
+            [
+                (estimator, data, tile, tile_seeds[tile.index], weight_scale)
+                for tile in tiles
+            ],
         )
         models = [None] * tiling.n_tiles
         for tile, model in zip(tiles, fitted, strict=True):
             models[flat[tile.index]] = model
         coarse = None
-        if tiling.n_tiles > 1:
+        if any(model is None for model in models):
+            # Also the whole model of data too small for one tile of its own.
             coarse = clone(estimator).set_params(random_state=int(seeds[-1]))
             X_all, Y_all, w_all = data.rows(slice(None))
             coarse.fit(X_all, Y_all[:, 0] if data.single_target else Y_all, w_all)
-        elif models[0] is None:
-            raise ValueError(
-                f"{data.n_samples} rows are too few for a model of "
-                f"{_MIN_FEATURES} or more features; fit RMRegressor instead."
-            )
         self.tiling_ = tiling
         self.tiles_ = models
         self.coarse_ = coarse
@@ -554,6 +595,25 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
                         * values[1].reshape(n_targets, rows.size, columns.size) ** 2
                     )
         return grid, None if variance is None else np.sqrt(variance)
+
+
+def _counts_within(width, side, n_tiles):
+    """Tiles per column of sides about ``side`` whose number is at most
+    ``n_tiles`` (the coefficient budget): the floor of each count, then one
+    more along the column of the longest tiles while the budget allows."""
+    counts = np.array(
+        [max(1, int(w // s)) if w > 0 else 1 for w, s in zip(width, side, strict=True)]
+    )
+    while np.prod(counts) > max(n_tiles, 1):
+        # Scattered data covers less of the box than its occupied cells say.
+        counts[int(np.argmax(counts))] -= 1
+    while True:
+        longest = int(np.argmax(np.where(width > 0, width / counts, 0.0)))
+        grown = counts.copy()
+        grown[longest] += 1
+        if width[longest] <= 0 or np.prod(grown) > n_tiles:
+            return [int(c) for c in counts]
+        counts = grown
 
 
 def _predict_tile(model, X, return_std):

@@ -13,7 +13,13 @@ from sklearn.utils.estimator_checks import (
     parametrize_with_checks,
 )
 
-from rmr_sklearn import BaggedRMR, RandomMappingFeatures, RMRegressor, RMRegressorCV
+from rmr_sklearn import (
+    BaggedRMR,
+    RandomMappingFeatures,
+    RMRegressor,
+    RMRegressorCV,
+    TiledRMR,
+)
 
 ESTIMATORS = [
     RandomMappingFeatures(random_state=0),
@@ -28,6 +34,7 @@ ESTIMATORS = [
         weight_scales=[0.3, 8.0],
         random_state=0,
     ),
+    TiledRMR(random_state=0),
 ]
 
 # Every entry needs a reason; the aim is none.

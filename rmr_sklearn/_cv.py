@@ -103,6 +103,9 @@ class RMRegressorCV(
         Distribution of the random weights; see :class:`RandomMappingFeatures`.
     bias_distribution : {"phase", "scaled"}, default="phase"
         Distribution of the bias; see :class:`RandomMappingFeatures`.
+    sampling : {"random", "halton"}, default="random"
+        Independent or quasi-random (Halton) draws of the weights; see
+        :class:`RandomMappingFeatures`.
     standardize : bool, default=True
         Centre and scale X before the projection. The standardisation is
         learned **once, from all of X** (sample-weighted), not per fold as
@@ -268,6 +271,7 @@ class RMRegressorCV(
         "activation": MAPPING_PARAMETER_CONSTRAINTS["activation"],
         "weight_distribution": MAPPING_PARAMETER_CONSTRAINTS["weight_distribution"],
         "bias_distribution": MAPPING_PARAMETER_CONSTRAINTS["bias_distribution"],
+        "sampling": MAPPING_PARAMETER_CONSTRAINTS["sampling"],
         "standardize": MAPPING_PARAMETER_CONSTRAINTS["standardize"],
         "cv": ["cv_object"],
         "gap_tolerance": [
@@ -293,6 +297,7 @@ class RMRegressorCV(
         activation=MAPPING_DEFAULTS["activation"],
         weight_distribution=MAPPING_DEFAULTS["weight_distribution"],
         bias_distribution=MAPPING_DEFAULTS["bias_distribution"],
+        sampling=MAPPING_DEFAULTS["sampling"],
         standardize=MAPPING_DEFAULTS["standardize"],
         cv=None,
         gap_tolerance="auto",
@@ -312,6 +317,7 @@ class RMRegressorCV(
         self.activation = activation
         self.weight_distribution = weight_distribution
         self.bias_distribution = bias_distribution
+        self.sampling = sampling
         self.standardize = standardize
         self.cv = cv
         self.gap_tolerance = gap_tolerance
@@ -332,6 +338,7 @@ class RMRegressorCV(
             "activation": self.activation,
             "weight_distribution": self.weight_distribution,
             "bias_distribution": self.bias_distribution,
+            "sampling": self.sampling,
             "standardize": self.standardize,
             "random_state": self.random_state,
         }

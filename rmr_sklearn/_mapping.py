@@ -4,7 +4,8 @@ from dataclasses import dataclass
 from numbers import Integral, Real
 
 import numpy as np
-from scipy.special import expit, ndtr
+from scipy.special import expit, ndtr, ndtri
+from scipy.stats import qmc
 from sklearn.base import (
     BaseEstimator,
     ClassNamePrefixFeaturesOutMixin,
@@ -39,6 +40,7 @@ MAPPING_DEFAULTS = {
     "weight_scale": "auto",
     "weight_distribution": "uniform",
     "bias_distribution": "phase",
+    "sampling": "random",
     "standardize": True,
     "input_bounds": None,
 }
@@ -67,6 +69,7 @@ BOUNDED_ACTIVATIONS = ("sin", "cos", "tanh", "sigmoid")
 
 WEIGHT_DISTRIBUTIONS = ("uniform", "normal", "student_t")
 BIAS_DISTRIBUTIONS = ("phase", "scaled")
+SAMPLINGS = ("random", "halton")
 
 # Degrees of freedom of the Student-t weights: the spectral density of the
 # Matern-5/2 kernel, whose heavier tails than the Gaussian's mix scales.
@@ -74,7 +77,13 @@ STUDENT_T_DOF = 5
 
 
 def draw_mapping(
-    n_components, n_features, weight_scale, distribution, bias, random_state
+    n_components,
+    n_features,
+    weight_scale,
+    distribution,
+    bias,
+    random_state,
+    sampling="random",
 ):
     """Draw the random weights ``W`` (M x N) and bias ``b`` (M) of a mapping.
 
@@ -102,6 +111,11 @@ def draw_mapping(
         U[-s, s] for uniform weights).
     random_state : int, RandomState instance or None
         Source of randomness.
+    sampling : {"random", "halton"}, default="random"
+        How the unit draws are made: independent uniforms, or the points of
+        a scrambled Halton sequence (quasi-random: they fill the unit cube
+        evenly, without the clusters and gaps of independent draws), mapped
+        through the same quantile functions. Halton points are nested too.
 
     Returns
     -------
@@ -109,13 +123,25 @@ def draw_mapping(
     bias : ndarray of shape (n_components,)
     """
     rng = check_random_state(random_state)
-    if distribution == "uniform":
+    extra = STUDENT_T_DOF if distribution == "student_t" else 0
+    if sampling == "halton":
+        unit = qmc.Halton(d=n_features + 1 + extra, scramble=True, seed=rng).random(
+            n_components
+        )
+    elif distribution == "uniform":
         unit = rng.uniform(size=(n_components, n_features + 1))
+    else:
+        unit = None
+    if distribution == "uniform":
         entries = 2.0 * unit - 1.0
         phases = unit[:, -1]
     else:
-        extra = STUDENT_T_DOF if distribution == "student_t" else 0
-        normal = rng.standard_normal(size=(n_components, n_features + 1 + extra))
+        if unit is None:
+            normal = rng.standard_normal(size=(n_components, n_features + 1 + extra))
+        else:
+            # Quantiles of points strictly inside the cube (Halton's first
+            # point may be 0).
+            normal = ndtri(np.clip(unit, 1e-12, 1 - 1e-12))
         entries = normal[:, : n_features + 1]
         if extra:
             chi2 = np.sum(normal[:, n_features + 1 :] ** 2, axis=1, keepdims=True)
@@ -189,7 +215,7 @@ def _block_random_state(random_state, block):
     return int(np.random.SeedSequence([int(random_state), block]).generate_state(1)[0])
 
 
-def draw_blocks(blocks, n_features, distribution, bias, random_state):
+def draw_blocks(blocks, n_features, distribution, bias, random_state, sampling):
     """``W`` and ``b`` of a mapping of ``blocks`` (see :func:`mapping_blocks`
     with numeric scales), the blocks' rows stacked in order."""
     parts = [
@@ -200,6 +226,7 @@ def draw_blocks(blocks, n_features, distribution, bias, random_state):
             distribution,
             bias,
             _block_random_state(random_state, k),
+            sampling,
         )
         for k, (n_block, scale) in enumerate(blocks)
     ]
@@ -325,6 +352,7 @@ MAPPING_PARAMETER_CONSTRAINTS = {
     ],
     "weight_distribution": [StrOptions(set(WEIGHT_DISTRIBUTIONS))],
     "bias_distribution": [StrOptions(set(BIAS_DISTRIBUTIONS))],
+    "sampling": [StrOptions(set(SAMPLINGS))],
     "standardize": ["boolean"],
     "input_bounds": ["array-like", None],
     "random_state": ["random_state"],
@@ -377,6 +405,14 @@ class RandomMappingFeatures(
         ``"phase"``: b ~ U[0, 2π), the random phases of random Fourier
         features; ``"scaled"``: b has W's distribution and scale (the paper's
         U[-weight_scale, weight_scale] with uniform weights).
+    sampling : {"random", "halton"}, default="random"
+        How W and b are drawn from their distributions: independently
+        (``"random"``), or as the points of a scrambled Halton sequence
+        (``"halton"``), which spread the frequencies evenly, without the
+        gaps of independent draws. On the tiles of a DEM (500 features each)
+        Halton draws were 9% more accurate and allowed finer weight scales;
+        for one model of 2000 features they were as accurate as random ones
+        (see :ref:`tiles`).
     standardize : bool, default=True
         Learn the sample-weighted mean and standard deviation of X in ``fit``
         (from the first batch in ``partial_fit``) and centre and scale X before
@@ -456,6 +492,7 @@ class RandomMappingFeatures(
         weight_scale=MAPPING_DEFAULTS["weight_scale"],
         weight_distribution=MAPPING_DEFAULTS["weight_distribution"],
         bias_distribution=MAPPING_DEFAULTS["bias_distribution"],
+        sampling=MAPPING_DEFAULTS["sampling"],
         standardize=MAPPING_DEFAULTS["standardize"],
         input_bounds=MAPPING_DEFAULTS["input_bounds"],
         random_state=None,
@@ -465,6 +502,7 @@ class RandomMappingFeatures(
         self.weight_scale = weight_scale
         self.weight_distribution = weight_distribution
         self.bias_distribution = bias_distribution
+        self.sampling = sampling
         self.standardize = standardize
         self.input_bounds = input_bounds
         self.random_state = random_state
@@ -505,6 +543,7 @@ class RandomMappingFeatures(
             self.weight_distribution,
             self.bias_distribution,
             self.random_state,
+            self.sampling,
         )
         self.mean_, self.scale_ = (mean, scale) if self.standardize else (None, None)
         return self

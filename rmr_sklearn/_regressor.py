@@ -141,6 +141,9 @@ class RMRegressor(
     bias_distribution : {"phase", "scaled"}, default="phase"
         Distribution of the bias: random phases U[0, 2π), or the weights' own
         (the paper's); see :class:`RandomMappingFeatures`.
+    sampling : {"random", "halton"}, default="random"
+        Independent draws of the weights, or the points of a scrambled
+        Halton sequence; see :class:`RandomMappingFeatures`.
     standardize : bool, default=True
         Centre and scale X (learned in ``fit``, or from the first
         ``partial_fit`` batch) before the projection.
@@ -329,6 +332,7 @@ class RMRegressor(
         weight_scale=MAPPING_DEFAULTS["weight_scale"],
         weight_distribution=MAPPING_DEFAULTS["weight_distribution"],
         bias_distribution=MAPPING_DEFAULTS["bias_distribution"],
+        sampling=MAPPING_DEFAULTS["sampling"],
         standardize=MAPPING_DEFAULTS["standardize"],
         input_bounds=MAPPING_DEFAULTS["input_bounds"],
         alpha="auto",
@@ -353,6 +357,7 @@ class RMRegressor(
         self.weight_scale = weight_scale
         self.weight_distribution = weight_distribution
         self.bias_distribution = bias_distribution
+        self.sampling = sampling
         self.standardize = standardize
         self.input_bounds = input_bounds
         self.alpha = alpha

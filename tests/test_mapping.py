@@ -59,6 +59,34 @@ def test_every_scale_has_the_same_directions(distribution):
     np.testing.assert_array_equal(same_phases, phases)
 
 
+@pytest.mark.parametrize("distribution", ["uniform", "normal", "student_t"])
+def test_halton_draws_are_nested_and_have_the_distribution(distribution):
+    weights, bias = draw_mapping(4000, 2, 3.0, distribution, "phase", 0, "halton")
+    first, first_bias = draw_mapping(300, 2, 3.0, distribution, "phase", 0, "halton")
+    np.testing.assert_array_equal(weights[:300], first)
+    np.testing.assert_array_equal(bias[:300], first_bias)
+    scaled, _ = draw_mapping(300, 2, 6.0, distribution, "phase", 0, "halton")
+    np.testing.assert_allclose(scaled, 2 * first, rtol=1e-15)
+    assert np.all(np.isfinite(weights)) and 0 <= bias.min() < bias.max() < 2 * np.pi
+    random, _ = draw_mapping(4000, 2, 3.0, distribution, "phase", 0)
+    np.testing.assert_allclose(weights.std(axis=0), random.std(axis=0), rtol=0.1)
+    other, _ = draw_mapping(300, 2, 3.0, distribution, "phase", 1, "halton")
+    assert not np.allclose(other, first)  # the scramble follows the seed
+
+
+def test_halton_weights_fill_the_square_more_evenly_than_random_ones():
+    # Empty cells of a 16 x 16 grid over [-1, 1]^2 with two points a cell
+    # on average: Halton points leave almost none, independent draws many
+    # (about 256 e**-2 = 35).
+    def empty_cells(weights):
+        cells = np.floor((weights + 1) / 2 * 16).clip(0, 15).astype(int)
+        return 256 - len({tuple(c) for c in cells})
+
+    halton, _ = draw_mapping(512, 2, 1.0, "uniform", "phase", 0, "halton")
+    random, _ = draw_mapping(512, 2, 1.0, "uniform", "phase", 0)
+    assert empty_cells(halton) <= 2 and empty_cells(random) > 20
+
+
 @pytest.mark.parametrize("activation", ["sin", "cos", "tanh", "sigmoid", "linear"])
 def test_activations_match_their_definition(coordinates, activation):
     mapping = RandomMappingFeatures(

@@ -105,7 +105,8 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
     Parameters
     ----------
     estimator : RMRegressor, default=None
-        The model of each tile; None means ``RMRegressor(n_components=500)``.
+        The model of each tile; None means
+        ``RMRegressor(n_components=500, sampling="halton")``.
         Its ``input_bounds`` and ``random_state`` are replaced per tile (by the
         tile's support, and a seed drawn from ``random_state``), and an
         ``n_components`` too large for a tile's rows is lowered for that tile.
@@ -118,11 +119,12 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
         500 features): as many tiles as the occupied area needs for one
         coefficient per three training points, at most as many as ~1 GiB of
         kept statistics allow. One tile covers data of fewer points.
-    overlap : float in [0, 0.5], default=0.05
+    overlap : float in [0, 0.5], default=0.03
         How far the supports of neighbouring tiles overlap: this share of a
         tile's side on each side of their common edge. Larger overlaps blend
-        more smoothly but spread each tile's features over more area; 0.05
-        was the most accurate of 0.03 to 0.25 on the DEM without seams.
+        more smoothly but spread each tile's features over more area; on the
+        DEM 0.03 was the most accurate of 0.03 to 0.25 (6.0 m against 6.4 m
+        at 0.05 and 7.2 m at 0.1), with no seam (``benchmarks/bench_tiles.py``).
     n_jobs : int, default=None
         Tiles fitted and evaluated on this many threads (each tile's engine
         runs on one). None means 1 unless in a :obj:`joblib.parallel_config`
@@ -165,8 +167,10 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
     Each tile's statistics are summed over the rows of its support (a row is
     summed by at most ``2**d`` tiles, about ``(1 + 2 overlap)**d`` on
     average), with the tile's own mapping, standardised by the tile's
-    support. The weight scale and an "auto" penalty of a tile are chosen from
-    its rows as :class:`RMRegressor` chooses them.
+    support. An "auto" weight scale is searched on the three fullest tiles
+    and their median serves all; an "auto" penalty is each tile's own,
+    chosen from its rows as :class:`RMRegressor` chooses it. Numpy input
+    only: no ``partial_fit`` or dask input yet.
 
     Examples
     --------
@@ -200,7 +204,7 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
         estimator=None,
         *,
         tile_size="auto",
-        overlap=0.05,
+        overlap=0.03,
         n_jobs=None,
         random_state=None,
     ):
@@ -214,7 +218,7 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
 
     def _get_estimator(self):
         if self.estimator is None:
-            return RMRegressor(n_components=_TILE_COMPONENTS)
+            return RMRegressor(n_components=_TILE_COMPONENTS, sampling="halton")
         return self.estimator
 
     def _mapping_parameters(self):
@@ -411,10 +415,12 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
     def _in_parallel(self, function, arguments):
         """``function(*args)`` for each of ``arguments``, tiles on threads
         (each with a single-threaded BLAS)."""
+        # A tile's matrices are small: BLAS threads cost more than they give
+        # (a 500 x 500 Cholesky took 100 times longer on two busy cores).
         n_threads = thread_count(self.n_jobs, len(arguments))
-        if n_threads <= 1:
-            return [function(*args) for args in arguments]
         with single_threaded_blas():
+            if n_threads <= 1:
+                return [function(*args) for args in arguments]
             return Parallel(n_jobs=n_threads, prefer="threads")(
                 delayed(function)(*args) for args in arguments
             )

@@ -230,8 +230,9 @@ def choose_alpha(stats, fit_intercept, *, rows=None, penalty_weights=None):
 def penalty_rows(n_samples, n_components, seed):
     """The rows whose leave-one-out scores an "auto" penalty: all of them
     (a slice) up to ``CV_MAX_ROWS``; a seeded random ``CV_MAX_ROWS`` of up to
-    ``SAMPLED_MAX_ROWS`` while a GCV of the M x M statistics would cost more
-    than a fifth of their pass; None (GCV) beyond.
+    ``SAMPLED_MAX_ROWS`` where that costs less than a GCV of the M x M
+    statistics and the GCV would cost more than a fifth of their pass; None
+    (GCV) otherwise.
 
     A penalty is an absolute ``alpha`` of summed statistics, nearly the same
     on a share of the rows when the share is not small: the one chosen on
@@ -242,8 +243,12 @@ def penalty_rows(n_samples, n_components, seed):
     """
     if n_samples <= CV_MAX_ROWS:
         return slice(None)
-    if n_samples > SAMPLED_MAX_ROWS or _EIGH_COST * n_components <= (
-        _GCV_SHARE * n_samples
+    gcv = _EIGH_COST * n_components**3
+    sampled = CV_MAX_ROWS**2 * n_components + _EIGH_COST * CV_MAX_ROWS**3
+    if (
+        n_samples > SAMPLED_MAX_ROWS
+        or gcv <= sampled
+        or gcv <= _GCV_SHARE * n_samples * n_components**2
     ):
         return None
     rng = np.random.RandomState(seed)

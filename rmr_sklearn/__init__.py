@@ -19,6 +19,8 @@ _PUBLIC = {
     "RMRegressorCV": "rmr_sklearn._cv",
     "RandomMappingFeatures": "rmr_sklearn._mapping",
     "TiledRMR": "rmr_sklearn._tiled",
+    "expected_failed_checks": "rmr_sklearn._checks",
+    "progress": "rmr_sklearn._progress",
     "reporting_progress": "rmr_sklearn._parallel",
 }
 
@@ -30,6 +32,8 @@ __all__ = [
     "RandomMappingFeatures",
     "TiledRMR",
     "__version__",
+    "expected_failed_checks",
+    "progress",
     "reporting_progress",
 ]
 

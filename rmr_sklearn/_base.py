@@ -52,6 +52,7 @@ from rmr_sklearn._mapping import (
 )
 from rmr_sklearn._model import grid_axis, grid_points
 from rmr_sklearn._parallel import current_progress, thread_count
+from rmr_sklearn._progress import report_step
 from rmr_sklearn._tune import (
     KFOLD_MAX_ROWS,
     choose_alpha,
@@ -432,6 +433,7 @@ class RMRBase:
                 params["random_state"],
             )[1]
 
+        report_step("choosing the weight scale")
         best, _ = search_scale(score, start)
         # At a share of the rows and features the best scale is smaller by
         # share**(1/d): the finest detail a model resolves grows as
@@ -466,6 +468,7 @@ class RMRBase:
             batch_size=engine["batch_size"],
         )
         progress = current_progress()
+        report_step(f"summing the statistics of {data.n_samples:,} rows")
         if not data.is_dask:
             return numpy_stats(
                 data.X,

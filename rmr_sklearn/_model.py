@@ -14,6 +14,7 @@ import numpy as np
 from rmr_sklearn._engine import grid_backend, in_blocks, predict_backend
 from rmr_sklearn._mapping import feature_map_of
 from rmr_sklearn._parallel import thread_count
+from rmr_sklearn._progress import report_step
 from rmr_sklearn._solve import RidgePosterior, solve_ridge
 from rmr_sklearn._stats import block_rows
 
@@ -135,6 +136,7 @@ class FittedModel:
 
     def std(self, X, posterior, *, batch_size=None, n_jobs=None):
         """Predictive standard deviations at validated numpy rows, (n, T)."""
+        report_step(f"predictive standard deviations at {X.shape[0]:,} points")
         feature_map = feature_map_of(self.mapping)
 
         def std_block(block):

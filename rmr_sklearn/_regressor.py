@@ -31,6 +31,7 @@ from rmr_sklearn._model import (
     grid_points,
     solved_model,
 )
+from rmr_sklearn._progress import report_step
 from rmr_sklearn._sgd import (
     check_sgd_input,
     sgd_coef,
@@ -508,6 +509,9 @@ class RMRegressor(
         by K-fold cross-validation on ``rows``, ``(X, Y, sample_weight)`` of
         the rows summed, when given and few; else by GCV on the statistics),
         then solved. The one solve of every fit, partial_fit and hook."""
+        report_step(
+            "choosing the penalty and solving" if self.alpha == "auto" else "solving"
+        )
         penalty_weights = self._penalty_weights()
         alpha = penalty_for(
             self.alpha,

@@ -1,0 +1,64 @@
+"""Tests of the opt-in step reports, rmr_sklearn.progress."""
+
+import io
+
+import numpy as np
+
+from rmr_sklearn import BaggedRMR, RMRegressor, progress
+
+
+def _data(n=600):
+    rng = np.random.RandomState(0)
+    X = rng.uniform(size=(n, 2))
+    return X, np.sin(4 * X[:, 0]) + X[:, 1]
+
+
+def _steps(lines):
+    return [line.split("] ", 1)[1] for line in lines]
+
+
+def test_a_default_fit_reports_each_step_in_order():
+    X, y = _data()
+    lines = []
+    with progress(lines.append, prefix="test: "):
+        RMRegressor(n_components=40, random_state=0).fit(X, y)
+    assert all(line.startswith("test: [") for line in lines)
+    assert _steps(lines) == [
+        "choosing the weight scale",
+        "summing the statistics of 600 rows",
+        "choosing the penalty and solving",
+        "done",
+    ]
+
+
+def test_nothing_is_reported_outside_the_context(capsys):
+    X, y = _data()
+    model = RMRegressor(n_components=40, random_state=0).fit(X, y)
+    model.predict(X, return_std=True)
+    assert capsys.readouterr() == ("", "")
+
+
+def test_lines_go_to_a_file_as_they_happen_std_included():
+    X, y = _data()
+    model = RMRegressor(n_components=40, weight_scale=2.0, alpha=0.1).fit(X, y)
+    out = io.StringIO()
+    with progress(out):
+        model.predict(X[:100], return_std=True)
+    assert _steps(out.getvalue().splitlines()) == [
+        "predictive standard deviations at 100 points",
+        "done",
+    ]
+
+
+def test_meta_estimators_report_the_steps_of_their_own_thread():
+    X, y = _data()
+    lines = []
+    with progress(lines.append):
+        BaggedRMR(
+            RMRegressor(n_components=30, weight_scale=2.0, alpha=0.1),
+            n_estimators=2,
+            combine="pooled",
+            n_jobs=1,
+        ).fit(X, y)
+    steps = _steps(lines)
+    assert steps[-1] == "done" and "solving" in steps

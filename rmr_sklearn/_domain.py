@@ -31,6 +31,11 @@ _COVERAGE_BLOCK_ROWS = 2**16
 
 # Rows this far outside the training box, in widths of the box, are "far".
 FAR_OUTSIDE = 0.05
+# A prediction warns when at least this share of its rows are far outside,
+# or any row is this many widths outside: one test row of a routine
+# cross-validation just beyond a 10-d training box is not a warning.
+OUTSIDE_SHARE = 0.1
+WELL_OUTSIDE = 0.25
 
 
 class OutsideDomainWarning(UserWarning):
@@ -155,8 +160,15 @@ class Domain:
 
     def n_outside(self, X):
         """How many rows of X lie far outside the box (see
-        :func:`outside_share`)."""
-        return outside_share(X, self.box)
+        :func:`outside_share`) when they are worth a warning: at least
+        ``OUTSIDE_SHARE`` of the rows, or any of them ``WELL_OUTSIDE`` widths
+        out; else 0."""
+        far = outside_share(X, self.box)
+        if far >= OUTSIDE_SHARE * X.shape[0] or outside_share(
+            X, self.box, WELL_OUTSIDE
+        ):
+            return far
+        return 0
 
     def distance(self, points):
         """Distance from 2-d points to the nearest training point, within

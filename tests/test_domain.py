@@ -1,11 +1,19 @@
 """Tests of the training domain: bounding box and coverage raster."""
 
 import tracemalloc
+import warnings
 
 import numpy as np
 import pytest
 
-from rmr_sklearn._domain import COVERAGE_CELLS, Coverage, bounding_box, outside_share
+from rmr_sklearn._domain import (
+    COVERAGE_CELLS,
+    Coverage,
+    Domain,
+    OutsideDomainWarning,
+    bounding_box,
+    outside_share,
+)
 
 
 @pytest.fixture
@@ -67,3 +75,33 @@ def test_coverage_memory_does_not_grow_with_the_points():
         return used
 
     assert peak(1_000_000) < 1.2 * peak(250_000)
+
+
+def test_a_few_rows_just_outside_are_no_warning_but_many_or_far_ones_are():
+    box = np.array([[0.0, 1.0]] * 10)
+    rows = np.full((89, 10), 0.5)
+    rows[0, 3] = 1.1  # one test row of 89 a tenth of a width beyond the box
+    domain = Domain(box)
+    assert domain.n_outside(rows) == 0
+    rows[:10, 3] = 1.1  # a meaningful share
+    assert domain.n_outside(rows) == 10
+    rows[:10, 3] = 0.5
+    rows[0, 3] = 1.5  # one row half a width out
+    assert domain.n_outside(rows) == 1
+    assert domain.n_outside(np.array([[1.1] * 10])) == 1  # a lone query
+
+
+def test_a_routine_cross_validation_in_10_d_does_not_warn():
+    from sklearn.datasets import make_regression
+    from sklearn.model_selection import cross_val_score
+
+    from rmr_sklearn import RMRegressor
+
+    # Gaussian inputs: 0 to 5 of each fold's 89 test rows lie up to 0.22
+    # widths beyond its training box.
+    X, y = make_regression(n_samples=445, n_features=10, random_state=0)
+    model = RMRegressor(n_components=50, weight_scale=0.5, alpha=1.0, random_state=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", OutsideDomainWarning)
+        scores = cross_val_score(model, X, y, cv=5)
+    assert np.all(np.isfinite(scores))

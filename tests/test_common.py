@@ -13,7 +13,13 @@ from sklearn.utils.estimator_checks import (
     parametrize_with_checks,
 )
 
-from rmr_sklearn import BaggedRMR, RandomMappingFeatures, RMRegressor, RMRegressorCV
+from rmr_sklearn import (
+    BaggedRMR,
+    RandomMappingFeatures,
+    RMRegressor,
+    RMRegressorCV,
+    expected_failed_checks,
+)
 
 ESTIMATORS = [
     RandomMappingFeatures(random_state=0),
@@ -30,31 +36,11 @@ ESTIMATORS = [
     ),
 ]
 
-# Every entry needs a reason; the aim is none.
-EXPECTED_FAILED_CHECKS = {
-    repr(BaggedRMR(random_state=0)): {
-        "check_sample_weight_equivalence_on_dense_data": (
-            "Averaging members fitted on random subsets: repeating a row instead "
-            "of weighting it changes the number of rows, hence the split and the "
-            "members (scikit-learn's BaggingRegressor has the same entry); "
-            "combine='pooled' does not depend on the split and passes it."
-        ),
-    },
-    repr(RMRegressor(solver="sgd", random_state=0)): {
-        "check_sample_weight_equivalence_on_dense_data": (
-            "SGD visits a weighted row once and a repeated row several times, "
-            "so the paths differ (scikit-learn's SGDRegressor has the same entry); "
-            "the closed-form solvers pass it."
-        ),
-    },
-}
+# The estimators declare their expected failures (each with a reason; the aim
+# is none) in one place, which users pass to check_estimator too.
 
 
-def _expected_failed_checks(estimator):
-    return EXPECTED_FAILED_CHECKS.get(repr(estimator), {})
-
-
-@parametrize_with_checks(ESTIMATORS, expected_failed_checks=_expected_failed_checks)
+@parametrize_with_checks(ESTIMATORS, expected_failed_checks=expected_failed_checks)
 def test_sklearn_compatible_estimator(estimator, check):
     check(estimator)
 
@@ -84,3 +70,19 @@ def test_transformer_output_checks(check):
     check(
         "RandomMappingFeatures", RandomMappingFeatures(n_components=5, random_state=0)
     )
+
+
+@pytest.mark.parametrize("estimator", ESTIMATORS, ids=repr)
+def test_declared_failures_are_checks_that_run_and_fail(estimator):
+    from sklearn.utils.estimator_checks import estimator_checks_generator
+
+    declared = expected_failed_checks(estimator)
+    names = {
+        getattr(check, "func", check).__name__
+        for _, check in estimator_checks_generator(estimator, mark=None)
+    }
+    assert set(declared) <= names
+    for _, check in estimator_checks_generator(estimator, mark=None):
+        if getattr(check, "func", check).__name__ in declared:
+            with pytest.raises(AssertionError):  # still needed
+                check(estimator)

@@ -728,3 +728,49 @@ def test_the_registry_finds_a_new_class_in_any_module(tmp_path, monkeypatch):
         "registry_probe._tiled.TiledModel",
         "registry_probe.sub._state.TileState",
     ]
+
+
+# -- short CRS names and robust PNG colours (issue 18) ---------------------------
+
+_UTM16N_WKT1 = (
+    'PROJCS["WGS 84 / UTM zone 16N",GEOGCS["WGS 84",DATUM["WGS_1984",'
+    'SPHEROID["WGS 84",6378137,298.257223563,AUTHORITY["EPSG","7030"]],'
+    'AUTHORITY["EPSG","6326"]],AUTHORITY["EPSG","4326"]],'
+    'PROJECTION["Transverse_Mercator"],UNIT["metre",1,AUTHORITY["EPSG","9001"]],'
+    'AUTHORITY["EPSG","32616"]]'
+)
+
+
+@pytest.mark.parametrize("with_pyproj", [True, False])
+def test_short_crs_is_the_epsg_code(with_pyproj, monkeypatch):
+    from rmr_sklearn.io import short_crs
+
+    if with_pyproj:
+        pyproj = pytest.importorskip("pyproj")
+        wkt2 = pyproj.CRS.from_epsg(32616).to_wkt()
+        assert len(wkt2) > 1000 and short_crs(wkt2) == "EPSG:32616"
+    else:
+        monkeypatch.setitem(sys.modules, "pyproj", None)  # import fails
+    assert short_crs(_UTM16N_WKT1) == "EPSG:32616"
+    assert short_crs(" epsg:32617 ") == "EPSG:32617" and short_crs(None) is None
+    unnamed = 'LOCAL_CS["site grid",UNIT["metre",1]]'
+    assert short_crs(unnamed) == "site grid"
+
+
+def test_png_colours_ignore_a_few_wild_cells(tmp_path):
+    pytest.importorskip("matplotlib")
+    from matplotlib.image import imread
+
+    xs, ys = np.arange(100.0), np.arange(80.0)
+    z = 300 + 50 * np.sin(xs / 15) + 30 * np.cos(ys / 11)[:, None]
+    wild = z.copy()
+    wild[40, 50], wild[10, 10] = 5000.0, -3000.0  # an unmasked hole's extremes
+    write_hillshade_png(tmp_path / "calm.png", z, xs, ys)
+    write_hillshade_png(tmp_path / "wild.png", wild, xs, ys)
+    calm, shaded = imread(tmp_path / "calm.png"), imread(tmp_path / "wild.png")
+    # Away from the two cells, the colours barely move (min-max scaling would
+    # squeeze the whole terrain into a sliver of the colour map).
+    away = np.ones(z.shape, bool)
+    away[35:46, 45:56] = away[5:16, 5:16] = False
+    away = away[::-1]  # the PNG is north up
+    assert np.abs(calm[away, :3] - shaded[away, :3]).mean() < 0.02

@@ -19,7 +19,14 @@ skops (``pip install skops``).
 """
 
 from rmr_sklearn.io._models import load_model, save_model
-from rmr_sklearn.io._points import PointCloud, read_las, read_ply, read_points, read_xyz
+from rmr_sklearn.io._points import (
+    PointCloud,
+    read_las,
+    read_ply,
+    read_points,
+    read_xyz,
+    short_crs,
+)
 from rmr_sklearn.io._rasters import (
     write_ascii_grid,
     write_geotiff,
@@ -36,6 +43,7 @@ __all__ = [
     "read_points",
     "read_xyz",
     "save_model",
+    "short_crs",
     "write_ascii_grid",
     "write_geotiff",
     "write_grid",

@@ -503,6 +503,68 @@ def _non_number_message(path, options, positions, error):
     )
 
 
+def short_crs(crs):
+    """A coordinate system's short name: ``"EPSG:32616"`` when it has an
+    EPSG code, else the name a WKT gives it; None for None.
+
+    A point file's ``crs`` is often a WKT record of thousands of characters
+    (a LAS file's, a ``.prj``'s); this is how to show it. pyproj (in the
+    ``las`` extra) finds the code of any WKT; without it the code is taken
+    from the WKT's outermost ``AUTHORITY["EPSG", ...]`` or ``ID["EPSG", ...]``.
+
+    Parameters
+    ----------
+    crs : str or None
+        ``"EPSG:nnnn"`` or a WKT string, as :attr:`PointCloud.crs` holds.
+
+    Returns
+    -------
+    name : str or None
+
+    Examples
+    --------
+    >>> from rmr_sklearn.io import short_crs
+    >>> short_crs('PROJCS["WGS 84 / UTM zone 16N",GEOGCS["WGS 84",'
+    ...           'AUTHORITY["EPSG","4326"]],AUTHORITY["EPSG","32616"]]')
+    'EPSG:32616'
+    >>> short_crs("epsg:4326"), short_crs(None)
+    ('EPSG:4326', None)
+    """
+    if crs is None:
+        return None
+    text = str(crs).strip()
+    match = re.fullmatch(r"EPSG:\s*(\d+)", text, flags=re.IGNORECASE)
+    if match:
+        return f"EPSG:{match.group(1)}"
+    parsed = _pyproj_crs(text)
+    code = None if parsed is None else parsed.to_epsg()
+    if code is not None:
+        return f"EPSG:{code}"
+    # The outermost identifier is the WKT's last (WKT1 and WKT2 put it at the
+    # end of the top-level node).
+    codes = re.findall(
+        r'(?:AUTHORITY|ID)\[\s*"EPSG"\s*,\s*"?(\d+)"?\s*\]\s*\]\s*$', text
+    )
+    if codes:
+        return f"EPSG:{codes[-1]}"
+    if parsed is not None:
+        return parsed.name
+    name = re.match(r'\s*\w+\[\s*"([^"]*)"', text)
+    return name.group(1) if name else reprlib.repr(text)
+
+
+def _pyproj_crs(text):
+    """pyproj's reading of a CRS, or None (no pyproj, or not a CRS)."""
+    try:
+        import pyproj
+    except ImportError:
+        return None
+    try:
+        return pyproj.CRS.from_user_input(text)
+    except pyproj.exceptions.CRSError:
+        return None
+
+
 def _las_crs(vlrs):
     """The WKT or "EPSG:nnnn" of LAS (E)VLRs, or None."""
     from laspy.vlrs.known import GeoKeyDirectoryVlr, WktCoordinateSystemVlr

@@ -258,12 +258,18 @@ def write_npy(path, z):
         np.save(f, np.asarray(z))
 
 
+# The percentiles of the finite cells that the PNG's colour scale spans.
+COLOUR_PERCENTILES = (1.0, 99.0)
+
+
 def write_hillshade_png(path, z, xs, ys):
     """Write a hillshaded, colour-relief PNG of the grid, north up.
 
     One pixel per cell: matplotlib's ``LightSource`` (sun from the north-west,
     45 degrees up, slopes from the true cell sizes) shades the ``terrain``
-    colour map; missing (NaN) cells are transparent.
+    colour map, spread over the 1st to 99th percentiles of the finite cells
+    (cells beyond them take its end colours); missing (NaN) cells are
+    transparent.
 
     Parameters
     ----------
@@ -306,10 +312,20 @@ def write_hillshade_png(path, z, xs, ys):
     missing = np.isnan(values)
     if missing.all():
         raise ValueError("z has no finite value to shade.")
-    # The mean keeps the colour scale and the slopes beside the gaps calm.
+    # The mean keeps the slopes beside the gaps calm; the colours spread over
+    # the 1st to 99th percentiles, so that a few wild cells (an unmasked hole)
+    # do not wash out the terrain.
     filled = np.where(missing, values[~missing].mean(), values)
+    vmin, vmax = np.percentile(values[~missing], COLOUR_PERCENTILES)
+    if not vmax > vmin:
+        vmin, vmax = None, None  # a flat grid: matplotlib's own scale
     rgba = LightSource(azdeg=315, altdeg=45).shade(
-        filled, cmap=matplotlib.colormaps["terrain"], dx=grid.dx, dy=grid.dy
+        filled,
+        cmap=matplotlib.colormaps["terrain"],
+        dx=grid.dx,
+        dy=grid.dy,
+        vmin=vmin,
+        vmax=vmax,
     )
     rgba[missing, 3] = 0.0
     with atomic_write(path) as f:

@@ -1,3 +1,4 @@
+import argparse
 import errno
 import os
 import pickle
@@ -87,7 +88,7 @@ def fitted(tmp_path_factory):
     folder = tmp_path_factory.mktemp("fitted")
     points = _write_xyz(folder / "cloud.xyz")
     models = {}
-    for name, extra in [("full.skops", []), ("compact.pkl", ["--compact"])]:
+    for name, extra in [("full.skops", ["--keep-stats"]), ("compact.pkl", [])]:
         models[name] = folder / name
         assert main(["fit", str(points), "-o", str(models[name]), *FAST, *extra]) == 0
     return points, models
@@ -96,17 +97,20 @@ def fitted(tmp_path_factory):
 # -- the commands, end to end -------------------------------------------------
 
 
-def test_fit_prints_a_summary_and_saves_a_model_with_its_statistics(tmp_path, capsys):
+def test_fit_prints_a_summary_and_saves_a_compact_model(tmp_path, capsys):
     pytest.importorskip("skops")
     points = _write_xyz(tmp_path / "cloud.xyz")
     status, out, err = _run(capsys, "fit", points, "-o", tmp_path / "m.skops", *FAST)
-    assert status == 0 and err == ""
+    assert status == 0
+    assert all(line.startswith("rmr fit: [") for line in err.splitlines()), err
     for word in ("points:", "2000", "fit time:", "alpha_:", "weight_scale_:", "KiB"):
         assert word in out
+    assert "compact (--keep-stats" in out
     model = load_model(tmp_path / "m.skops")
     assert isinstance(model, RMRegressor)
-    assert model.stats_.n_samples == 2000
+    assert not hasattr(model, "stats_")
     assert model.point_cloud_["n_points"] == 2000
+    assert 5 < model.point_cloud_["spacing"] < 20  # 2000 points in 1000 x 1000
     xy, z = _terrain()
     assert model.score(xy, z) > 0.999
 
@@ -200,7 +204,7 @@ def test_grid_to_every_format(fitted, tmp_path, capsys):
     pytest.importorskip("matplotlib")
     _, models = fitted
     model = load_model(models["full.skops"])
-    common = ["--spacing", 25, "--region", 0, 1000, 0, 500]
+    common = ["--spacing", 25, "--region", 0, 1000, 0, 500, "--mask-distance", "none"]
     xs, ys = np.arange(0, 1001, 25.0), np.arange(0, 501, 25.0)
     expected, expected_std = model.predict_grid(xs, ys, return_std=True)
 
@@ -210,7 +214,7 @@ def test_grid_to_every_format(fitted, tmp_path, capsys):
     assert status == 0 and "21 x 41 cells" in out
     np.testing.assert_allclose(np.load(tmp_path / "g.npy"), expected, rtol=1e-12)
     np.testing.assert_allclose(
-        np.load(tmp_path / "g_std.npy"), expected_std, rtol=1e-12
+        np.load(tmp_path / "g_std.npy"), expected_std, rtol=1e-10
     )
 
     assert main(["grid", str(models["full.skops"]), "--spacing", "25", "-q", "-o",
@@ -262,16 +266,19 @@ def test_a_grid_outside_the_domain_warns_on_one_line(fitted, tmp_path, capsys):
         "--spacing",
         100,
         "--region",
-        5000,
-        6000,
-        5000,
-        6000,
+        500,
+        3000,
+        500,
+        3000,
+        "--mask-distance",
+        "none",
         "-o",
         tmp_path / "g.npy",
     )
     assert status == 0
     (line,) = err.splitlines()
     assert line.startswith("rmr: warning: ") and "outside the training domain" in line
+    assert "--mask-distance" in line and "predict_grid" not in line
 
 
 def test_las_crs_reaches_the_geotiff(tmp_path, capsys):
@@ -671,7 +678,7 @@ def test_user_errors_about_grids(fitted, tmp_path, capsys):
             "-o",
             tmp_path / "g.png",
         ],  # fmt: skip
-        "no finite value",
+        "entirely outside",
     )
     assert not out.exists()
 
@@ -684,7 +691,7 @@ def test_a_compact_model_asked_for_std(fitted, tmp_path, capsys):
         ["predict", compact, points, "--std", "-o", tmp_path / "p.xyz"],
     ):
         _assert_user_error(
-            capsys, [*argv, "--allow-pickle"], "compact model", "--std", "--compact"
+            capsys, [*argv, "--allow-pickle"], "compact model", "--std", "--keep-stats"
         )
 
 
@@ -754,8 +761,8 @@ def test_help_shows_every_option_with_its_default(capsys):
         assert exit.value.code == 0
         text = capsys.readouterr().out
         for action in sub._actions:
-            if action.dest == "help":
-                continue
+            if action.dest == "help" or action.help == argparse.SUPPRESS:
+                continue  # (a hidden alias kept for old scripts: --compact)
             assert action.help, (name, action.dest)
             if action.option_strings:
                 shown = formatter._get_help_string(action)

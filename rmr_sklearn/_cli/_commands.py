@@ -1,6 +1,5 @@
 """The commands that work on files: fit, predict, grid and info."""
 
-import math
 import os
 import time
 from importlib.util import find_spec
@@ -9,26 +8,25 @@ from pathlib import Path
 import numpy as np
 
 from rmr_sklearn._cli._demo import demo
-from rmr_sklearn._cli._errors import UsageError
+from rmr_sklearn._cli._grid import grid_command
 from rmr_sklearn._cli._output import print_table, progress, size
 from rmr_sklearn._cli._steps import (
     MODEL_SUFFIXES,
     check_outputs,
     check_std,
     check_suffix,
+    hole_filler,
     is_compact,
     load,
+    point_spacing,
     read,
     regressor,
     set_threads,
 )
-from rmr_sklearn.io import save_model, write_grid, write_npy
+from rmr_sklearn.io import save_model, short_crs, write_npy
 from rmr_sklearn.io._safe import atomic_write
 
-_GRID_SUFFIXES = (".tif", ".tiff", ".asc", ".npy", ".png")
 _TABLE_SUFFIXES = (".xyz", ".txt", ".csv", ".npy")
-# A grid larger than this is almost surely a spacing typo (metres for km).
-_MAX_GRID_CELLS = 100_000_000
 
 
 def _fit(args):
@@ -42,17 +40,21 @@ def _fit(args):
         )
     points = read(args, args.points)
     X = points.X.astype(np.float32) if args.float32 else points.X
-    model = regressor(
-        args,
-        activation=args.activation,
-        weight_distribution=args.weight_distribution,
-        algorithm=args.algorithm,
-    )
+    if args.fill_holes:
+        model = hole_filler(args, points)
+    else:
+        model = regressor(
+            args,
+            activation=args.activation,
+            weight_distribution=args.weight_distribution,
+            algorithm=args.algorithm,
+        )
     start = time.perf_counter()
-    with progress(len(points.z), args.quiet, "fit"):
+    total = None if args.fill_holes else len(points.z)  # CV: several passes
+    with progress(total, args.quiet, args.prog):
         model.fit(X, points.z)
     seconds = time.perf_counter() - start
-    if args.compact:
+    if not args.keep_stats:
         model.compact()
     model.point_cloud_ = {
         "path": points.path,
@@ -60,22 +62,36 @@ def _fit(args):
         "crs": points.crs,
         "n_points": int(len(points.z)),
         "n_dropped": int(points.n_dropped),
+        "spacing": point_spacing(points.X, seed=args.seed),
     }
     save_model(model, args.output)
     if args.quiet:
         return
     dropped = f" ({points.n_dropped} with NaN dropped)" if points.n_dropped else ""
-    kept = "compact" if args.compact else "with its statistics (--compact drops them)"
-    print_table(
-        [
-            ("points", f"{len(points.z)} from {points.path}{dropped}"),
-            ("fit time", f"{seconds:.2f} s"),
-            ("n_components", str(args.n_components)),
-            ("alpha_", f"{model.alpha_:.4g}"),
-            ("weight_scale_", f"{model.weight_scale_:.4g}"),
-            ("model", f"{args.output}: {size(os.path.getsize(args.output))}, {kept}"),
-        ]
+    kept = (
+        "with its statistics (for --std)"
+        if args.keep_stats
+        else "compact (--keep-stats keeps the statistics that --std needs)"
     )
+    rows = [
+        ("points", f"{len(points.z)} from {points.path}{dropped}"),
+        ("crs", short_crs(points.crs) or "unknown (none in the point file)"),
+        ("fit time", f"{seconds:.2f} s"),
+    ]
+    if args.fill_holes:
+        rows.append(("chosen", _readable_params(model.best_params_)))
+    else:
+        rows.append(("n_components", str(args.n_components)))
+    rows += [
+        ("alpha_", _readable(model.alpha_)),
+        ("weight_scale_", _readable(model.weight_scale_)),
+        ("model", f"{args.output}: {size(os.path.getsize(args.output))}, {kept}"),
+    ]
+    print_table(rows)
+
+
+def _readable_params(params):
+    return ", ".join(f"{name}={_readable(value)}" for name, value in params.items())
 
 
 def _predict(args):
@@ -129,85 +145,6 @@ def _write_table(path, table, names):
         )
 
 
-def _grid_axis(low, high, spacing, name):
-    # Centres from low up to high; the tolerance keeps high when the width is
-    # a whole number of spacings up to rounding.
-    n_cells = math.floor((high - low) / spacing * (1 + 1e-9)) + 1
-    if n_cells < 2:
-        raise UsageError(
-            f"the region holds no grid of cells along {name}: {name} runs from "
-            f"{low:.10g} to {high:.10g}, less than one spacing ({spacing:.10g}); a "
-            "grid needs at least two cells along each axis. Use a smaller --spacing "
-            "or a larger --region."
-        )
-    return low + spacing * np.arange(n_cells)
-
-
-def _region(args, model):
-    if args.region is None:
-        (xmin, xmax), (ymin, ymax) = np.asarray(model.domain_, dtype=np.float64)
-        return float(xmin), float(xmax), float(ymin), float(ymax)
-    xmin, xmax, ymin, ymax = args.region
-    for name, low, high in (("x", xmin, xmax), ("y", ymin, ymax)):
-        if not low < high:
-            raise UsageError(
-                f"--region {name.upper()}MIN must be less than {name.upper()}MAX; "
-                f"got {low:.10g} and {high:.10g}."
-            )
-    return xmin, xmax, ymin, ymax
-
-
-def _grid(args):
-    check_suffix(args.output, _GRID_SUFFIXES, "the raster")
-    outputs = [args.output]
-    if args.std:
-        outputs.append(_suffixed(args.output, "_std"))
-    check_outputs(outputs, [args.model], force=args.force)
-    model = load(args.model, allow_pickle=args.allow_pickle)
-    if getattr(model, "n_features_in_", None) != 2:
-        raise UsageError(
-            f"{args.model} holds a model of {model.n_features_in_} input columns; "
-            "a grid needs one of x and y."
-        )
-    if args.std:
-        check_std(model, args.model)
-    set_threads(model, args.n_jobs)
-    xmin, xmax, ymin, ymax = _region(args, model)
-    xs = _grid_axis(xmin, xmax, args.spacing, "x")
-    ys = _grid_axis(ymin, ymax, args.spacing, "y")
-    if xs.size * ys.size > _MAX_GRID_CELLS:
-        raise UsageError(
-            f"a grid of {ys.size} x {xs.size} cells at spacing {args.spacing:.10g} is "
-            f"more than {_MAX_GRID_CELLS:,} cells; use a larger --spacing or a "
-            "smaller --region."
-        )
-    start = time.perf_counter()
-    result = model.predict_grid(
-        xs, ys, return_std=args.std, mask_distance=args.mask_distance
-    )
-    seconds = time.perf_counter() - start
-    grids = result if args.std else [result]
-    crs = (getattr(model, "point_cloud_", None) or {}).get("crs")
-    is_geotiff = Path(args.output).suffix.lower() in (".tif", ".tiff")
-    for path, values in zip(outputs, grids, strict=True):
-        write_grid(path, values, xs, ys, **({"crs": crs} if is_geotiff else {}))
-    if args.quiet:
-        return
-    values = grids[0]
-    rows = [
-        ("grid", f"{ys.size} x {xs.size} cells at spacing {args.spacing:.10g}"),
-        ("region", f"x {xs[0]:.10g} to {xs[-1]:.10g}, y {ys[0]:.10g} to {ys[-1]:.10g}"),
-        ("predict time", f"{seconds:.2f} s"),
-    ]
-    if args.mask_distance is not None:
-        masked = int(np.isnan(values).sum())
-        rows.append(("masked", f"{masked} of {values.size} cells"))
-    if is_geotiff:
-        rows.append(("crs", crs or "unknown (none in the point file)"))
-    rows.append(("written", ", ".join(str(path) for path in outputs)))
-    print_table(rows)
-
-
 def _info(args):
     model = load(args.model, allow_pickle=args.allow_pickle)
     name = type(model).__name__
@@ -218,7 +155,7 @@ def _info(args):
     if stats is not None:
         kept = "kept (--std and continued fits work)"
     elif is_compact(model):
-        kept = "dropped: a compact model (no --std)"
+        kept = "dropped: a compact model (no --std; rmr fit --keep-stats keeps them)"
     else:
         kept = "none (no --std)"
     fmt = "skops" if Path(args.model).suffix.lower() == ".skops" else "pickle"
@@ -245,7 +182,7 @@ def _info(args):
             ("weight_scale_", _readable(getattr(model, "weight_scale_", None))),
             ("domain_", domain),
             ("training points", training),
-            ("crs", source.get("crs") or "unknown"),
+            ("crs", short_crs(source.get("crs")) or "unknown"),
             ("statistics", kept),
         ]
     )
@@ -261,16 +198,11 @@ def _readable(value):
     return f"{value:.6g}"
 
 
-def _suffixed(path, tail):
-    path = Path(path)
-    return path.with_name(f"{path.stem}{tail}{path.suffix}")
-
-
 # The commands by name, each run with the parsed arguments.
 COMMANDS = {
     "fit": _fit,
     "predict": _predict,
-    "grid": _grid,
+    "grid": grid_command,
     "info": _info,
     "demo": lambda args: demo(args=args),
 }

@@ -1,6 +1,7 @@
 """Which exceptions are the user's to fix, and how the command words them."""
 
 import os
+import re
 import sys
 
 
@@ -52,6 +53,7 @@ _USER_ERRORS = (
 _OPTION_WORDS = {
     "drop_nan=True": "--drop-nan",
     "columns=(x, y, z)": "--columns X Y Z",
+    "smaller blocks (spacing, shape)": "a smaller --block-size",
 }
 
 
@@ -69,5 +71,23 @@ def user_error(exc):
 
 
 def show_warning(message, category, filename, lineno, file=None, line=None):
-    """Show a warning as one line, ``rmr: warning: ...``."""
-    print(f"rmr: warning: {' '.join(str(message).split())}", file=sys.stderr)
+    """Show a warning as one line, ``rmr: warning: ...``, in the command's
+    words where the Python API's would point elsewhere."""
+    text = " ".join(str(message).split())
+    if category.__name__ == "OutsideDomainWarning":  # without importing numpy
+        text = _outside_domain(text)
+    print(f"rmr: warning: {text}", file=sys.stderr)
+
+
+def _outside_domain(text):
+    """The outside-domain warning for the command line: how many points, and
+    the option that masks them."""
+    match = re.match(r"(\d+) of the (\d+) points", text)
+    if match is None:
+        return text
+    far, total = match.groups()
+    return (
+        f"{far} of {total} points lie outside the training domain, where the "
+        "model follows no data; rmr grid leaves such cells empty unless "
+        "--mask-distance is none."
+    )

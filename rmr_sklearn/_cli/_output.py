@@ -1,4 +1,4 @@
-"""What the commands show: summary tables, sizes and the progress bar."""
+"""What the commands show: summary tables, sizes and progress."""
 
 import sys
 import threading
@@ -30,22 +30,29 @@ def stderr_is_terminal():
 
 
 @contextmanager
-def progress(total, quiet, description):
-    """A tqdm bar on stderr fed by the fits inside, when stderr is a terminal."""
-    if quiet or not stderr_is_terminal():
+def progress(total, quiet, prog):
+    """Report what the fit inside does, on stderr: one line per long step
+    (:func:`rmr_sklearn.progress`), whether or not stderr is a terminal,
+    and on a terminal a tqdm bar of the rows summed."""
+    if quiet:
         yield
         return
+    from rmr_sklearn._progress import progress as step_lines
+
     try:
         from tqdm import tqdm
     except ImportError:
-        yield
+        tqdm = None
+    if tqdm is None or not stderr_is_terminal():
+        with step_lines(prefix=f"{prog}: "):
+            yield
         return
     from rmr_sklearn._parallel import reporting_progress
 
     lock = threading.Lock()
     with tqdm(
         total=total,
-        desc=description,
+        desc="summing",
         unit=" points",
         unit_scale=True,
         file=sys.stderr,
@@ -58,5 +65,8 @@ def progress(total, quiet, description):
             with lock:
                 bar.update(n_rows)
 
-        with reporting_progress(update):
+        def line(text):
+            tqdm.write(text, file=sys.stderr)
+
+        with step_lines(line, prefix=f"{prog}: "), reporting_progress(update):
             yield

@@ -113,6 +113,12 @@ def _fraction(text):
     return value
 
 
+def _mask_distance(text):
+    if text.lower() in ("auto", "none"):
+        return text.lower()
+    return _positive(text)
+
+
 def _column(text):
     return int(text) if text.isdigit() else text
 
@@ -275,12 +281,33 @@ def _fit_options(fit):
         "significant digits, so large projected coordinates lose precision)",
     )
     fit.add_argument(
-        "--compact",
+        "--keep-stats",
         action="store_true",
-        help="save the model without its statistics: a much smaller file, but "
-        "no --std and no continued fit",
+        help="save the model with its M x M statistics, which rmr predict --std and "
+        "rmr grid --std need: a file of about 8 M**2 bytes instead of a few "
+        "times M numbers (without this, rmr saves the compact model)",
     )
-    _quiet(fit, "progress bar and no summary")
+    # The default since 0.2.0; kept so that scripts that pass it still work.
+    fit.add_argument("--compact", action="store_true", help=argparse.SUPPRESS)
+    fit.add_argument(
+        "--fill-holes",
+        action="store_true",
+        help="fit for filling holes in the data, the user guide's recipe: "
+        "RMRegressorCV over a coarse and a fine block of features (M/4 and "
+        "3M/4, normal weights), their scales and penalties scored on spatial "
+        "blocks held out whole (--block-size) among the candidates within 2%% "
+        "of the best at random gaps; several passes over the data, so several "
+        "times the cost of a plain fit",
+    )
+    fit.add_argument(
+        "--block-size",
+        metavar="S",
+        type=_positive,
+        help="with --fill-holes: the side of the spatial blocks held out, about "
+        "the size of the holes to fill (default: an eighth of the longer side "
+        "of the points' bounding box)",
+    )
+    _quiet(fit, "progress and no summary")
 
 
 def _predict_options(predict):
@@ -293,7 +320,8 @@ def _predict_options(predict):
         "--std",
         action="store_true",
         help="also write the predictive standard deviation (needs a model saved "
-        "without --compact; costs about a fit)",
+        "with rmr fit --keep-stats; costs about n_points * M**2 operations, "
+        "like summing a fit's statistics)",
     )
     _reading(predict)
     _threads(predict)
@@ -326,16 +354,21 @@ def _grid_options(grid):
     grid.add_argument(
         "--mask-distance",
         metavar="D",
-        type=_positive,
-        help="leave cells farther than this from every training point empty "
-        "(NaN, nodata) (default: no mask)",
+        type=_mask_distance,
+        default="auto",
+        help="leave cells farther than D from every training point empty (NaN, "
+        "nodata): the model follows no data there, in holes and outside the "
+        "survey. 'auto': 3 times the points' median spacing (at least the "
+        "resolution of the model's coverage raster); 'none': no mask",
     )
     grid.add_argument(
         "--std",
         action="store_true",
         help="also write the predictive standard deviation to OUT with '_std' "
-        "before the extension (needs a model saved without --compact; costs "
-        "about a fit)",
+        "before the extension (needs a model saved with rmr fit --keep-stats). "
+        "It costs about n_cells * M**2 operations where the grid costs about "
+        "(n_x + n_y) * M, so often hundreds of times the plain grid; rmr shows "
+        "its progress and estimate",
     )
     _threads(grid)
     _quiet(grid, "summary")
@@ -393,7 +426,9 @@ _COMMANDS = {
         "given spacing over a region (the centres run from XMIN and YMIN up to "
         "XMAX and YMAX) and write it as a GeoTIFF (.tif, .tiff, with the CRS of "
         "the fitted points when known), an ESRI ASCII grid (.asc), a numpy array "
-        "(.npy, rows along y from YMIN) or a hillshaded PNG (.png).",
+        "(.npy, rows along y from YMIN) or a hillshaded PNG (.png, its colours "
+        "spread over the 1st to 99th percentiles of the cells). Cells far from "
+        "the data are left empty (--mask-distance).",
         _grid_options,
     ),
     "info": (

@@ -4,6 +4,8 @@ loading a model, building the regressor."""
 import os
 from pathlib import Path
 
+import numpy as np
+
 from rmr_sklearn._base import RMRBase
 from rmr_sklearn._cli._errors import UsageError
 from rmr_sklearn._regressor import RMRegressor
@@ -25,6 +27,40 @@ def regressor(args, **params):
         random_state=args.seed,
         **params,
     )
+
+
+def hole_filler(args, points):
+    """``rmr fit --fill-holes``: the user guide's recipe for filling holes,
+    an RMRegressorCV over a coarse and a fine block of features scored on
+    spatial blocks held out whole (``--block-size``), among the candidates
+    within ``gap_tolerance`` of the best at random gaps."""
+    from rmr_sklearn._cv import RMRegressorCV
+    from rmr_sklearn._model_selection import BlockKFold
+
+    block = args.block_size
+    if block is None:
+        block = float(np.ptp(points.X, axis=0).max()) / 8
+    coarse = max(1, args.n_components // 4)
+    return RMRegressorCV(
+        n_components=[(coarse, args.n_components - coarse)],
+        weight_distribution="normal",
+        cv=BlockKFold(spacing=block, test_blocks="interior", random_state=args.seed),
+        algorithm=args.algorithm,
+        n_jobs=args.n_jobs,
+        random_state=args.seed,
+    )
+
+
+def point_spacing(X, *, n_queries=10_000, seed=0):
+    """The median distance from a point of X to its nearest neighbour, from
+    at most ``n_queries`` of them."""
+    from scipy.spatial import cKDTree
+
+    rng = np.random.RandomState(seed)
+    queries = X if len(X) <= n_queries else X[rng.choice(len(X), n_queries, False)]
+    distance = cKDTree(X).query(queries, k=2)[0][:, 1]
+    distance = distance[distance > 0]  # repeated points
+    return float(np.median(distance)) if distance.size else None
 
 
 def check_suffix(path, suffixes, what):
@@ -100,19 +136,18 @@ def load(path, *, allow_pickle):
 
 
 def is_compact(model):
-    """Whether ``model`` is an RMRegressor whose statistics compact() dropped."""
-    return (
-        isinstance(model, RMRegressor)
-        and model.solver != "sgd"
-        and not hasattr(model, "stats_")
-    )
+    """Whether ``model`` is a closed-form model whose statistics compact()
+    dropped."""
+    if getattr(model, "solver", None) == "sgd":
+        return False
+    return not hasattr(model, "stats_")  # a property that raises when dropped
 
 
 def check_std(model, path):
     if is_compact(model):
         raise UsageError(
-            f"{path} is a compact model (saved by rmr fit --compact): it has none "
-            "of the statistics that --std needs; refit it without --compact."
+            f"{path} is a compact model (rmr fit's default): it has none of the "
+            "statistics that --std needs; refit it with rmr fit --keep-stats."
         )
 
 

@@ -11,9 +11,11 @@ predict, grid and describe them.
 
 ``python -m rmr_sklearn`` with no arguments runs the demo. Models are saved
 with :func:`rmr_sklearn.io.save_model` (``.skops``, or ``.pkl``); ``rmr fit``
-records what it read in the plain attribute ``point_cloud_`` of the model, a
-dict of the file's ``path``, ``format``, ``crs``, ``n_points`` and
-``n_dropped``, from which ``rmr grid`` takes the GeoTIFF's CRS. The commands
+saves the compact model (``--keep-stats`` keeps the statistics) and records
+what it read in the plain attribute ``point_cloud_`` of the model, a dict of
+the file's ``path``, ``format``, ``crs``, ``n_points``, ``n_dropped`` and
+``spacing`` (the points' median nearest-neighbour distance), from which
+``rmr grid`` takes the GeoTIFF's CRS and its default mask distance. The commands
 that load a model load a pickle only with ``--allow-pickle``: loading one runs
 code from the file.
 
@@ -22,8 +24,9 @@ and exit status 2; which exceptions are user errors is said in one place,
 ``_errors._USER_ERRORS``. Anything else is a bug and shows its traceback.
 
 The modules: ``_parser`` (the command line), ``_commands`` (fit, predict,
-grid, info), ``_demo``, ``_steps`` (what several commands do), ``_output``
-(tables and the progress bar), ``_errors``. Only ``_parser`` and ``_errors``
+info), ``_grid`` (grid: masks, regions, the standard deviations in pieces),
+``_demo``, ``_steps`` (what several commands do), ``_output`` (tables and
+progress), ``_errors``. Only ``_parser`` and ``_errors``
 are imported to start: the commands, and numpy and scikit-learn with them,
 are imported when one runs.
 """

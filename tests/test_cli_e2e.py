@@ -179,6 +179,7 @@ def test_fit_saves_a_compact_model_and_std_needs_keep_stats(survey, tmp_path):
 # -- progress --------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_fit_reports_each_step_when_stderr_is_not_a_terminal(survey, tmp_path):
     points, _, _ = survey
     result = _rmr(

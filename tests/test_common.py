@@ -40,6 +40,7 @@ ESTIMATORS = [
 # is none) in one place, which users pass to check_estimator too.
 
 
+@pytest.mark.slow
 @parametrize_with_checks(ESTIMATORS, expected_failed_checks=expected_failed_checks)
 def test_sklearn_compatible_estimator(estimator, check):
     check(estimator)
@@ -47,6 +48,7 @@ def test_sklearn_compatible_estimator(estimator, check):
 
 # Checks that parametrize_with_checks does not run (scikit-learn runs them from
 # its own test suite instead).
+@pytest.mark.slow
 @pytest.mark.parametrize("estimator", ESTIMATORS, ids=repr)
 @pytest.mark.parametrize(
     "check", [check_param_validation, check_dataframe_column_names_consistency]

@@ -509,6 +509,7 @@ def _block_folds():
     return BlockKFold(shape=6, random_state=1, test_blocks="interior")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("grid", [GRID, {"n_components": [BLOCKS]}])
 def test_gap_tolerance_chooses_best_on_blocks_among_good_at_gaps(grid, mapped_rows):
     X, y = _dem(500)

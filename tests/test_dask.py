@@ -297,6 +297,7 @@ def test_rmregressorcv_on_dask_arrays_equals_numpy(client, data, no_gather):
         )
 
 
+@pytest.mark.slow
 def test_processes_cluster(data):
     """Tasks and the mapping travel between processes (pickled) too."""
     X, Y, _ = data

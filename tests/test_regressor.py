@@ -254,6 +254,7 @@ def test_pipeline_and_grid_search(data):
     assert grid.best_score_ > 0.99
 
 
+@pytest.mark.slow
 def test_pickle_round_trip_and_compact_size(data):
     X, y = data
     model = RMRegressor(n_components=850, random_state=0).fit(X, y)
@@ -430,6 +431,7 @@ def test_overlapping_threaded_fits_restore_the_blas_threads(data):
     assert _blas_threads() == outside
 
 
+@pytest.mark.slow
 def test_fit_memory_does_not_grow_with_n_jobs():
     # 2,000 rows at M=1500 are one block of features: one thread, one M x M
     # accumulator, however many threads are allowed.
@@ -494,12 +496,14 @@ def smooth_function(n=600, seed=0):
     return X, np.sin(3 * X[:, 0]) * np.cos(2 * X[:, 1]) + 0.1 * rng.normal(size=n)
 
 
+@pytest.mark.slow
 def test_defaults_fit_a_smooth_function_of_600_points():
     X, y = smooth_function()
     scores = cross_val_score(RMRegressor(random_state=0), X, y, cv=3)
     assert scores.min() > 0.9
 
 
+@pytest.mark.slow
 def test_chosen_hyperparameters_are_recorded_and_reproduce_the_model():
     X, y = smooth_function(300)
     model = RMRegressor(n_components=300, random_state=0).fit(X, y)
@@ -516,6 +520,7 @@ def test_chosen_hyperparameters_are_recorded_and_reproduce_the_model():
     assert (fixed.alpha_, fixed.weight_scale_) == (1e-3, 6.0)
 
 
+@pytest.mark.slow
 def test_defaults_on_more_features_than_rows():
     # load_diabetes: 442 rows, 10 columns; 2000 features. The guarded choice
     # keeps the penalty from interpolating (GCV alone scored -11.9 here).
@@ -724,6 +729,7 @@ def test_bad_block_penalties_are_named_before_anything_is_fitted(noisy_surface):
 finufft = pytest.importorskip("finufft")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("activation", ["sin", "cos"])
 def test_nufft_backend_gives_the_direct_model(noisy_surface, activation):
     X, y = noisy_surface

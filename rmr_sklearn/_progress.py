@@ -71,12 +71,12 @@ def progress(file=None, *, prefix="rmr_sklearn: "):
     --------
     >>> import numpy as np
     >>> from rmr_sklearn import RMRegressor, progress
-    >>> X = np.random.RandomState(0).uniform(size=(500, 2))
+    >>> X = np.random.RandomState(0).uniform(size=(200, 2))
     >>> lines = []
     >>> with progress(lines.append):
-    ...     _ = RMRegressor(n_components=50).fit(X, X[:, 0])
+    ...     _ = RMRegressor(n_components=20).fit(X, X[:, 0])
     >>> [line.split("] ")[1] for line in lines]  # doctest: +NORMALIZE_WHITESPACE
-    ['choosing the weight scale', 'summing the statistics of 500 rows',
+    ['choosing the weight scale', 'summing the statistics of 200 rows',
      'choosing the penalty and solving', 'done']
     """
     reporter = _Lines(file, prefix)

@@ -18,14 +18,14 @@ def _steps(lines):
 
 
 def test_a_default_fit_reports_each_step_in_order():
-    X, y = _data()
+    X, y = _data(200)  # small: the default search's cost is not what is tested
     lines = []
     with progress(lines.append, prefix="test: "):
-        RMRegressor(n_components=40, random_state=0).fit(X, y)
+        RMRegressor(n_components=20, random_state=0).fit(X, y)
     assert all(line.startswith("test: [") for line in lines)
     assert _steps(lines) == [
         "choosing the weight scale",
-        "summing the statistics of 600 rows",
+        "summing the statistics of 200 rows",
         "choosing the penalty and solving",
         "done",
     ]
@@ -33,7 +33,7 @@ def test_a_default_fit_reports_each_step_in_order():
 
 def test_nothing_is_reported_outside_the_context(capsys):
     X, y = _data()
-    model = RMRegressor(n_components=40, random_state=0).fit(X, y)
+    model = RMRegressor(n_components=40, weight_scale=2.0, alpha=0.1).fit(X, y)
     model.predict(X, return_std=True)
     assert capsys.readouterr() == ("", "")
 

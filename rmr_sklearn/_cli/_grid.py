@@ -94,7 +94,7 @@ def _mask(args, model):
     if args.mask_distance == "auto":
         distance, how = default_mask_distance(model)
         return distance, f"auto, {how}"
-    return args.mask_distance, "--mask-distance"
+    return args.mask_distance, "as given"
 
 
 def _std_in_pieces(model, xs, ys, masked, quiet, prog):

@@ -54,6 +54,7 @@ from rmr_sklearn._mapping import (
 )
 from rmr_sklearn._model import grid_axis, grid_points
 from rmr_sklearn._parallel import current_progress, thread_count
+from rmr_sklearn._progress import report_step
 
 __all__ = [
     "DelegatesToFitted",
@@ -386,6 +387,7 @@ class RMRBase:
             )
             return value
 
+        report_step("choosing the weight scale")
         best, _ = search_scale(score, plan.start, plan.ceiling)
         scale = best * plan.rescale
         if plan.is_whole(n_samples, n_components):
@@ -420,6 +422,7 @@ class RMRBase:
             batch_size=engine["batch_size"],
         )
         progress = current_progress()
+        report_step(f"summing the statistics of {data.n_samples:,} rows")
         if not data.is_dask:
             return numpy_stats(
                 data.X,

@@ -30,6 +30,7 @@ from rmr_sklearn._model import (
     solved_model,
     state_of_0_2,
 )
+from rmr_sklearn._progress import report_step
 from rmr_sklearn._sgd import (
     check_sgd_input,
     sgd_coef,
@@ -516,6 +517,11 @@ class RMRegressor(
         ``(X, Y, sample_weight)`` of the rows summed, when given and few;
         else by GCV on the statistics), then solved. The one solve of every
         fit, partial_fit and hook."""
+        report_step(
+            "choosing the penalty and solving"
+            if alpha is None and self.alpha == "auto"
+            else "solving"
+        )
         penalty_weights = self._penalty_weights()
         if alpha is None:
             alpha = penalty_for(

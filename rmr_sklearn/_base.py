@@ -21,7 +21,6 @@ import numpy as np
 from sklearn.exceptions import NotFittedError
 from sklearn.utils import check_random_state
 from sklearn.utils.validation import (
-    check_array,
     check_is_fitted,
     check_X_y,
     validate_data,
@@ -60,6 +59,7 @@ from rmr_sklearn._tune import (
     search_scale,
     search_share,
 )
+from rmr_sklearn._uncertainty import CalibratesPredictions, DelegatesCalibration
 
 __all__ = [
     "DelegatesToFitted",
@@ -492,7 +492,7 @@ class RMRBase:
         return stats
 
 
-class PredictsRows:
+class PredictsRows(CalibratesPredictions):
     """``predict`` and ``predict_grid`` of an estimator that predicts from its
     own fitted model(s): validation of numpy and dask rows, the warning
     outside the training domain, grid masks and output shapes are done here.
@@ -502,7 +502,9 @@ class PredictsRows:
     standard deviations, or None) as (n, T) arrays; ``_grid_values(xs, ys,
     return_std)``, which returns the (T, n_y, n_x) grids; ``_target_shape()``,
     ``(single_target, n_targets)``; and ``_training_domain()``, a
-    :class:`~rmr_sklearn._domain.Domain`.
+    :class:`~rmr_sklearn._domain.Domain`. ``calibrate`` and
+    ``predict_interval`` come from
+    :class:`~rmr_sklearn._uncertainty.CalibratesPredictions`, with its hooks.
     """
 
     def _validate_rows(self, X):
@@ -542,33 +544,9 @@ class PredictsRows:
             Standard deviations, with ``return_std=True``.
         """
         X = self._validate_rows(X)
-        single_target, n_targets = self._target_shape()
-        predict_mean, predict_std = self._row_predictors(return_std)
+        functions = self._row_functions(return_std)
         self._warn_if_outside_domain(X)
-        if hasattr(X, "__dask_graph__"):
-            from rmr_sklearn._dask import dask_predict
-
-            def on_chunks(predict_rows):
-                def predict_chunk(chunk):
-                    chunk = check_array(
-                        chunk, estimator=type(self).__name__, **_PREDICT_CHECKS
-                    )
-                    values = predict_rows(chunk)
-                    return values[:, 0] if single_target else values
-
-                return dask_predict(
-                    predict_chunk, X, None if single_target else n_targets
-                )
-
-            results = [on_chunks(predict_mean)]
-            if return_std:
-                results.append(on_chunks(predict_std))
-        else:
-            results = [predict_mean(X)]
-            if return_std:
-                results.append(predict_std(X))
-            if single_target:
-                results = [values[:, 0] for values in results]
+        results = self._apply_rows(X, functions)
         return tuple(results) if return_std else results[0]
 
     def predict_grid(self, xs, ys, *, return_std=False, mask_distance=None):
@@ -622,9 +600,7 @@ class PredictsRows:
             masked = (distance > mask_distance).reshape(ys.size, xs.size)
         else:
             self._warn_if_outside_domain(grid_points(xs, ys))
-        results = [
-            grid for grid in self._grid_values(xs, ys, return_std) if grid is not None
-        ]
+        results = [grid for grid in self._grids(xs, ys, return_std) if grid is not None]
         for result in results:
             if masked is not None:
                 result[:, masked] = np.nan
@@ -644,7 +620,7 @@ class PredictsRows:
             )
 
 
-class DelegatesToFitted:
+class DelegatesToFitted(DelegatesCalibration):
     """The prediction API of a meta-estimator that owns a fitted
     :class:`RMRegressor` and delegates to it, as
     :class:`~sklearn.model_selection.GridSearchCV` delegates to its

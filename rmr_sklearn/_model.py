@@ -65,6 +65,9 @@ class FittedModel:
         ``return_std``).
     n_iter : int
         Passes over the data.
+    calibration : UncertaintyCalibration or None
+        The out-of-sample calibration of the std and the intervals, kept by
+        ``compact`` and forgotten by a new fit.
     """
 
     mapping: object
@@ -80,6 +83,7 @@ class FittedModel:
     sgd_state: object = None
     no_stats_reason: str | None = None
     n_iter: int = 1
+    calibration: object = None
 
     @property
     def n_targets(self):

@@ -1,6 +1,7 @@
 """RMRegressor: ridge regression in a random mapping space."""
 
 import warnings
+from dataclasses import replace
 from numbers import Integral, Real
 
 import numpy as np
@@ -18,6 +19,7 @@ from rmr_sklearn._base import (
     penalty_for,
     penalty_weights_of,
 )
+from rmr_sklearn._calibration import held_out_predictions
 from rmr_sklearn._compat import Hidden, Interval, StrOptions, fit_context
 from rmr_sklearn._domain import Domain
 from rmr_sklearn._mapping import (
@@ -40,7 +42,7 @@ from rmr_sklearn._sgd import (
     sgd_start,
 )
 from rmr_sklearn._solve import CLOSED_FORM_SOLVERS
-from rmr_sklearn._stats import block_rows
+from rmr_sklearn._stats import block_rows, check_gram_fits_memory
 from rmr_sklearn._tune import KFOLD_MAX_ROWS
 
 __all__ = ["RMRegressor", "average_of", "keeps_stats"]
@@ -500,6 +502,47 @@ class RMRegressor(
             n_jobs=engine["n_jobs"],
         )
         return grid, as_grid(std, xs, ys)
+
+    # -- what calibrate needs (CalibratesPredictions) ------------------------
+
+    def _uncertainty_calibration(self):
+        return self._model().calibration
+
+    def _set_uncertainty_calibration(self, calibration):
+        self._set_model(replace(self._fitted, calibration=calibration))
+
+    def _held_out_predictions(self, data, plan, rows):
+        """Each held-out set's model, solved with this model's penalty from
+        the groups' statistics (one labelled pass), at its rows."""
+        model = self._fitted
+        if model.solver == "sgd":
+            raise ValueError(
+                "calibrate solves each held-out set's model from statistics, "
+                "which solver='sgd' does not keep; fit with a closed-form solver."
+            )
+        n_components = model.coef.shape[0]
+        check_gram_fits_memory(n_components, n_matrices=plan.n_groups + 3)
+        if model.stats is not None:
+            references = (model.stats.y_offset, model.stats.s_offset)
+        else:
+            references = (model.intercept, np.zeros(n_components))
+        group_stats = self._stats(
+            model.mapping, data, *references, plan.labels, n_groups=plan.n_groups
+        )
+        settings = {
+            "alpha": model.alpha,
+            "solver": model.solver,
+            "fit_intercept": model.fit_intercept,
+            "penalty_weights": model.penalty_weights,
+        }
+        return held_out_predictions(
+            feature_map_of(model.mapping),
+            group_stats,
+            plan,
+            rows,
+            settings,
+            with_posterior=model.stats is not None,
+        )
 
     # -- fitting ------------------------------------------------------------
 

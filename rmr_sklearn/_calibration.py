@@ -1,0 +1,520 @@
+"""Calibrated uncertainty: the relation between the held-out error and what it
+grows with, fitted from out-of-fold residuals, and the prediction intervals
+of split-conformal quantiles on the same residuals.
+
+The posterior standard deviation of a random-feature model is blind in holes
+(a global feature's posterior is pinned by data far away), so the error there
+is learned from the data instead: whole spatial blocks are held out
+(:class:`~rmr_sklearn.BlockKFold`, interior blocks, so that each is a hole
+with data on every side), and a random share of the rows as "gaps". The
+statistics of every group come from one labelled pass; each held-out set's
+model is solved from the total minus its groups. On the held-out rows the
+squared residual over the posterior variance is a function of the distance
+to the nearest training point; fitted as a non-decreasing table with a power
+law beyond it, it multiplies the posterior variance. The same residuals, over
+the calibrated std, give the conformal quantiles of the intervals, one set
+near the data and one away from it.
+
+Everything here is a plain function on arrays (or the small value
+:class:`UncertaintyCalibration`); it knows nothing of estimators.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from rmr_sklearn._model_selection import BlockKFold
+from rmr_sklearn._solve import RidgePosterior, solve_ridge
+
+__all__ = [
+    "CalibrationPlan",
+    "UncertaintyCalibration",
+    "calibration_plan",
+    "coarse_axis",
+    "fit_calibration",
+    "grid_distance",
+    "group_occupancy",
+    "held_out_distance",
+    "held_out_predictions",
+    "interpolation_matrix",
+    "near_distance",
+    "row_distance",
+]
+
+# Blocks per side of the spatial folds (an eighth of the extent, as the holes
+# benchmark's spatial CV), folds of interior blocks, and the share of rows
+# held out at random as gaps.
+BLOCKS_PER_SIDE = 8
+N_BLOCK_FOLDS = 4
+GAP_SHARE = 0.1
+# Held-out rows evaluated per held-out set: enough for the table and the
+# quantiles, few enough that their posterior variances cost less than a fit.
+MAX_EVALUATED_ROWS = 2500
+# Rows per distance bin of the table, and at most this many bins.
+ROWS_PER_BIN = 150
+MAX_BINS = 12
+# Rows nearer the data than this quantile of the gaps' distances are "near".
+NEAR_QUANTILE = 0.95
+# Scores kept per conformal class (order statistics, evenly spaced).
+MAX_SCORES = 2000
+# Beyond the table, the variance ratio grows as distance**power.
+_DEFAULT_POWER, _MAX_POWER = 2.0, 4.0
+# The posterior std of a grid is evaluated on at most this many points per
+# axis and interpolated: it is smooth, and per point it costs M² a point.
+COARSE_GRID_POINTS = 48
+
+
+@dataclass(frozen=True)
+class CalibrationPlan:
+    """The groups of one calibration pass and what each held-out set is.
+
+    Attributes
+    ----------
+    labels : ndarray of shape (n_samples,)
+        The group of each row, in ``[0, n_groups)``.
+    n_groups : int
+    held_out : tuple of (tuple of int, int)
+        For each held-out set, the groups its model leaves out and the group
+        whose rows it is evaluated on.
+    evaluated : tuple of ndarray
+        For each held-out set, the (sorted) rows evaluated, a subsample of
+        its group.
+    gaps : tuple of bool
+        For each held-out set, whether its rows were held out at random (gaps)
+        rather than as spatial blocks.
+    """
+
+    labels: np.ndarray
+    n_groups: int
+    held_out: tuple
+    evaluated: tuple
+    gaps: tuple
+
+
+def calibration_plan(X, n_samples, n_features, seed):
+    """The groups of a calibration over rows X (numpy or dask).
+
+    For 2 columns: ``N_BLOCK_FOLDS`` folds of interior blocks of a grid of
+    ``BLOCKS_PER_SIDE`` blocks per side, the rows never held out, and a
+    random ``GAP_SHARE`` of all rows, the gaps. Each block fold's model
+    leaves out the fold and the gaps (so that the fold is a hole); the gaps'
+    model leaves out the gaps. Other inputs have no coverage raster to
+    measure distances on: ``N_BLOCK_FOLDS + 1`` random folds, each held out
+    in turn.
+    """
+    rng = np.random.RandomState(seed)
+    if n_features == 2:
+        labels = _block_labels(X, n_samples, seed)
+        # Group N_BLOCK_FOLDS: rows of blocks never held out.
+        gap_group = N_BLOCK_FOLDS + 1
+        labels[rng.uniform(size=n_samples) < GAP_SHARE] = gap_group
+        held_out = [((k, gap_group), k) for k in range(N_BLOCK_FOLDS)]
+        held_out.append(((gap_group,), gap_group))
+        held_out = [entry for entry in held_out if np.any(labels == entry[1])]
+        n_groups = N_BLOCK_FOLDS + 2
+    else:
+        n_groups = N_BLOCK_FOLDS + 1
+        labels = rng.permutation(np.arange(n_samples) % n_groups)
+        held_out = [((k,), k) for k in range(n_groups)]
+    evaluated = tuple(
+        np.sort(_subsample(np.flatnonzero(labels == group), MAX_EVALUATED_ROWS, rng))
+        for _, group in held_out
+    )
+    gaps = tuple(n_features != 2 or group == N_BLOCK_FOLDS + 1 for _, group in held_out)
+    return CalibrationPlan(labels, n_groups, tuple(held_out), evaluated, gaps)
+
+
+def _block_labels(X, n_samples, seed):
+    """The block fold of each row, ``N_BLOCK_FOLDS`` for rows of blocks never
+    held out; every block when too few are interior."""
+    labels = np.full(n_samples, N_BLOCK_FOLDS, dtype=np.intp)
+    for test_blocks in ("interior", "all"):
+        folds = BlockKFold(
+            shape=BLOCKS_PER_SIDE,
+            n_splits=N_BLOCK_FOLDS,
+            random_state=seed,
+            test_blocks=test_blocks,
+        )
+        try:
+            for fold, (_, test) in enumerate(folds.split(X)):
+                labels[test] = fold
+            return labels
+        except ValueError:
+            continue
+    raise ValueError(
+        f"calibrate holds out {N_BLOCK_FOLDS} folds of spatial blocks, but the "
+        "training rows occupy fewer blocks; calibrate on more rows."
+    )
+
+
+def _subsample(rows, size, rng):
+    return rows if rows.size <= size else rng.choice(rows, size, replace=False)
+
+
+def held_out_predictions(feature_map, group_stats, plan, rows, model, with_posterior):
+    """Predictions (and posterior standard deviations) of each held-out set's
+    model at its evaluated rows.
+
+    Parameters
+    ----------
+    feature_map : FeatureMap
+    group_stats : list of SufficientStats
+        One per group of ``plan``.
+    plan : CalibrationPlan
+    rows : list of ndarray
+        The evaluated rows' X (numpy), one per held-out set.
+    model : dict
+        ``alpha``, ``solver``, ``fit_intercept`` and ``penalty_weights`` of
+        the model being calibrated.
+    with_posterior : bool
+        Also give the posterior standard deviations.
+
+    Returns
+    -------
+    predictions : list of ndarray of shape (n_rows, T)
+    stds : list of ndarray of shape (n_rows, T), or None
+    """
+    total = group_stats[0].copy()
+    for part in group_stats[1:]:
+        total.iadd(part)
+    predictions, stds = [], [] if with_posterior else None
+    for (left_out, _), X in zip(plan.held_out, rows, strict=True):
+        train = total.copy()
+        for group in left_out:
+            train = train - group_stats[group]
+        coef, intercept = solve_ridge(
+            train,
+            model["alpha"],
+            solver=model["solver"],
+            fit_intercept=model["fit_intercept"],
+            penalty_weights=model["penalty_weights"],
+        )
+        S = feature_map(X).astype(np.float64)
+        predictions.append(S @ coef + intercept)
+        if with_posterior:
+            posterior = RidgePosterior(
+                train,
+                coef,
+                intercept,
+                model["alpha"],
+                model["fit_intercept"],
+                model["penalty_weights"],
+            )
+            stds.append(np.sqrt(posterior.variance(S)))
+    return predictions, stds
+
+
+# -- distances ---------------------------------------------------------------
+
+
+def group_occupancy(X, labels, n_groups, coverage):
+    """The cells of ``coverage``'s raster that hold rows of each group,
+    (n_groups, n_x, n_y) booleans, for numpy or dask rows X."""
+    if hasattr(X, "to_delayed"):
+        import dask
+
+        bounds = np.concatenate([[0], np.cumsum(X.chunks[0])])
+        parts = [
+            dask.delayed(_occupancy)(block, labels[a:b], n_groups, coverage)
+            for block, a, b in zip(
+                X.to_delayed()[:, 0], bounds[:-1], bounds[1:], strict=True
+            )
+        ]
+        return np.any(dask.compute(*parts), axis=0)
+    return _occupancy(X, labels, n_groups, coverage)
+
+
+def _occupancy(X, labels, n_groups, coverage):
+    shape = np.array(coverage.shape)
+    occupied = np.zeros((n_groups, *coverage.shape), dtype=bool)
+    for start in range(0, len(X), 2**16):
+        block = np.asarray(X[start : start + 2**16], dtype=np.float64)
+        index = np.floor((block - coverage.origin) / coverage.cell).astype(np.intp)
+        index = np.clip(index, 0, shape - 1)
+        occupied[labels[start : start + 2**16], index[:, 0], index[:, 1]] = True
+    return occupied
+
+
+def _distance_field(occupied, cell):
+    """Distance from each cell's centre to the nearest occupied cell's."""
+    if occupied.all() or not occupied.any():
+        return np.zeros(occupied.shape)
+    return ndimage.distance_transform_edt(~occupied, sampling=cell)
+
+
+def held_out_distance(occupancy, left_out, coverage, X):
+    """:func:`row_distance` of rows X to the cells of the groups not in
+    ``left_out``."""
+    kept = np.delete(occupancy, list(left_out), axis=0).any(axis=0)
+    field = _distance_field(kept, coverage.cell)
+    return _field_at(field, coverage, X)
+
+
+def row_distance(coverage, X):
+    """Distance from rows X (n, 2) to the training points, as the calibration
+    measures it: the distance between coverage cells' centres (an exact
+    transform of the raster), interpolated bilinearly at X, plus the
+    distance to the raster for rows outside it. Zeros without a coverage."""
+    if coverage is None:
+        return np.zeros(len(X))
+    field = _distance_field(coverage.occupied(), coverage.cell)
+    return _field_at(field, coverage, X)
+
+
+def _field_at(field, coverage, X):
+    X = np.asarray(X, dtype=np.float64)
+    index = (X - coverage.origin) / coverage.cell - 0.5
+    limit = np.array(coverage.shape) - 1
+    clamped = np.clip(index, 0, limit)
+    values = ndimage.map_coordinates(field, clamped.T, order=1, mode="nearest")
+    outside = np.hypot(*((index - clamped) * coverage.cell).T)
+    return values + outside
+
+
+def grid_distance(coverage, xs, ys):
+    """:func:`row_distance` at the points of the grid ``xs`` x ``ys``, shape
+    (n_y, n_x): separable interpolation, about ``(n_x + n_y) * 256`` work."""
+    if coverage is None:
+        return np.zeros((ys.size, xs.size))
+    field = _distance_field(coverage.occupied(), coverage.cell)
+    centres = [
+        coverage.origin[axis] + (np.arange(coverage.shape[axis]) + 0.5) * coverage.cell
+        for axis in (0, 1)
+    ]
+    wx = interpolation_matrix(xs, centres[0])
+    wy = interpolation_matrix(ys, centres[1])
+    outside_x = np.maximum(centres[0][0] - xs, 0) + np.maximum(xs - centres[0][-1], 0)
+    outside_y = np.maximum(centres[1][0] - ys, 0) + np.maximum(ys - centres[1][-1], 0)
+    return wy @ field.T @ wx.T + np.hypot(outside_y[:, None], outside_x[None, :])
+
+
+def interpolation_matrix(points, knots):
+    """The (n_points, n_knots) weights of linear interpolation at ``points``
+    between increasing ``knots``, constant beyond them."""
+    points = np.asarray(points, dtype=np.float64)
+    weights = np.zeros((points.size, knots.size))
+    if knots.size == 1:
+        weights[:, 0] = 1.0
+        return weights
+    right = np.clip(np.searchsorted(knots, points), 1, knots.size - 1)
+    left = right - 1
+    t = np.clip((points - knots[left]) / (knots[right] - knots[left]), 0.0, 1.0)
+    rows = np.arange(points.size)
+    weights[rows, left] = 1.0 - t
+    weights[rows, right] += t
+    return weights
+
+
+def coarse_axis(axis, size=COARSE_GRID_POINTS):
+    """At most ``size`` evenly spaced coordinates spanning ``axis``; the axis
+    itself when it is as short."""
+    if axis.size <= size:
+        return np.sort(axis)
+    return np.linspace(axis.min(), axis.max(), size)
+
+
+# -- the relation --------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class UncertaintyCalibration:
+    """A fitted relation between the held-out error and the distance to the
+    training points (and the posterior std), and its conformal quantiles.
+
+    The calibrated standard deviation is ``posterior_std * sqrt(ratio(d))``
+    (``scale * sqrt(ratio(d))`` without a posterior), ``ratio`` the mean
+    squared held-out residual over the posterior variance at distance d:
+    linear between ``knots``, growing as ``d**power`` beyond the last.
+
+    Attributes
+    ----------
+    knots : ndarray of shape (n_knots,)
+        Distances, increasing.
+    ratios : ndarray of shape (n_knots, T)
+        The variance ratio at the knots, non-decreasing.
+    power : ndarray of shape (T,)
+        The exponent beyond the last knot.
+    near : float
+        Distances up to this are "near" the data (the gaps' conformal class).
+    scores : tuple of ndarray
+        Sorted ``|residual| / calibrated std`` of the near and the far class,
+        each (n_scores, T), and their counts in ``n_scores``.
+    n_scores : tuple of int
+        The number of residuals of each class (before any subsampling).
+    uses_posterior : bool
+        Whether the posterior std is a feature (the model kept its
+        statistics); else distance alone.
+    max_distance : float
+        The largest distance of a held-out row: beyond it the relation is
+        extrapolated.
+    """
+
+    knots: np.ndarray
+    ratios: np.ndarray
+    power: np.ndarray
+    near: float
+    scores: tuple
+    n_scores: tuple
+    uses_posterior: bool
+    max_distance: float
+
+    def ratio(self, distance):
+        """The variance ratio at ``distance`` (any shape), (..., T)."""
+        d = np.asarray(distance, dtype=np.float64)
+        flat = d.ravel()
+        out = np.empty((flat.size, self.ratios.shape[1]))
+        last = self.knots[-1]
+        beyond = flat > last
+        for t in range(self.ratios.shape[1]):
+            out[:, t] = np.interp(flat, self.knots, self.ratios[:, t])
+            if beyond.any() and last > 0:
+                out[beyond, t] = (
+                    self.ratios[-1, t] * (flat[beyond] / last) ** self.power[t]
+                )
+        return out.reshape(*d.shape, -1)
+
+    def std(self, posterior_std, distance):
+        """The calibrated std from the posterior std (..., T), or None when
+        it is not a feature, and the distance (...)."""
+        scale = np.sqrt(self.ratio(distance))
+        if posterior_std is None:
+            return scale
+        return np.asarray(posterior_std) * scale
+
+    def quantile(self, coverage):
+        """The split-conformal quantile of each class at ``coverage``, (2, T):
+        the ``ceil((n + 1) coverage)``-th smallest score of the class, its
+        largest when that is beyond n."""
+        quantiles = []
+        for sorted_scores, n in zip(self.scores, self.n_scores, strict=True):
+            rank = min(math.ceil((n + 1) * coverage), n)
+            position = (rank - 1) * (len(sorted_scores) - 1) / max(n - 1, 1)
+            quantiles.append(sorted_scores[int(round(position))])
+        return np.array(quantiles)
+
+    def half_width(self, std, distance, coverage):
+        """Half the width of the interval at ``coverage``: the class's
+        quantile times the calibrated std (..., T)."""
+        quantile = self.quantile(coverage)
+        far = (np.asarray(distance) > self.near)[..., None]
+        return np.where(far, quantile[1], quantile[0]) * std
+
+
+def fit_calibration(residuals, posterior_std, distance, near, gap=None):
+    """The :class:`UncertaintyCalibration` of held-out residuals.
+
+    Parameters
+    ----------
+    residuals : ndarray of shape (n, T)
+        Held-out residuals (truth minus prediction).
+    posterior_std : ndarray of shape (n, T) or None
+        The held-out models' posterior std at the rows; None fits the
+        distance alone.
+    distance : ndarray of shape (n,)
+        Distance of each row to its model's training points.
+    near : float
+        Rows at this distance or nearer are near the data (gaps); see
+        :func:`near_distance`.
+    gap : ndarray of bool of shape (n,), default=None
+        Whether each row was held out at random (a gap) rather than with its
+        spatial block. Near the data only gaps are scored: a block's rows
+        that are near the data lie at its edge, with data on one side only.
+        None takes every row as a gap.
+
+    Returns
+    -------
+    calibration : UncertaintyCalibration
+    """
+    if gap is not None:
+        kept = np.asarray(gap) | (np.asarray(distance) > near)
+        residuals, distance = residuals[kept], distance[kept]
+        posterior_std = None if posterior_std is None else posterior_std[kept]
+    residuals = np.asarray(residuals, dtype=np.float64)
+    base = 1.0 if posterior_std is None else np.maximum(posterior_std, 1e-300)
+    z2 = (residuals / base) ** 2
+    bins = _distance_bins(distance, near)
+    knots = np.array([distance[rows].mean() for rows in bins])
+    counts = np.array([rows.size for rows in bins], dtype=np.float64)
+    means = np.array([z2[rows].mean(axis=0) for rows in bins])
+    ratios = np.column_stack(
+        [_non_decreasing(means[:, t], counts) for t in range(z2.shape[1])]
+    )
+    ratios = np.maximum(ratios, np.finfo(np.float64).tiny)
+    power = np.array([_tail_power(knots, ratios[:, t]) for t in range(z2.shape[1])])
+    relation = UncertaintyCalibration(
+        knots, ratios, power, near, (), (), posterior_std is not None, 0.0
+    )
+    std = relation.std(None if posterior_std is None else base, distance)
+    scores = np.abs(residuals) / np.maximum(std, 1e-300)
+    classes = [distance <= near, distance > near]
+    if classes[1].sum() < 20 or classes[0].sum() < 20:
+        classes = [np.ones(len(distance), dtype=bool)] * 2
+    kept = tuple(_order_statistics(scores[rows]) for rows in classes)
+    return UncertaintyCalibration(
+        knots,
+        ratios,
+        power,
+        near,
+        kept,
+        tuple(int(rows.sum()) for rows in classes),
+        posterior_std is not None,
+        float(np.max(distance)) if len(distance) else 0.0,
+    )
+
+
+def near_distance(gap_distances):
+    """The distance within which a point is "near" the data, as the gaps
+    are: the ``NEAR_QUANTILE`` quantile of the gaps' distances (0 without
+    gaps)."""
+    if len(gap_distances) == 0:
+        return 0.0
+    return float(np.quantile(gap_distances, NEAR_QUANTILE))
+
+
+def _distance_bins(distance, near):
+    """Rows by distance: quantile bins of the rows near the data, then of the
+    rest, each of ``ROWS_PER_BIN`` rows or more (at most ``MAX_BINS`` of
+    each)."""
+    order = np.argsort(distance, kind="stable")
+    n_near = int(np.count_nonzero(distance <= near))
+    bins = []
+    for part in (order[:n_near], order[n_near:]):
+        if part.size:
+            n_bins = min(MAX_BINS, max(part.size // ROWS_PER_BIN, 1))
+            bins += [rows for rows in np.array_split(part, n_bins) if rows.size]
+    return bins
+
+
+def _non_decreasing(values, weights):
+    """The weighted least-squares non-decreasing fit (pool adjacent
+    violators)."""
+    blocks = []  # [mean, weight, count]
+    for value, weight in zip(values, weights, strict=True):
+        blocks.append([value, weight, 1])
+        while len(blocks) > 1 and blocks[-2][0] > blocks[-1][0]:
+            v2, w2, c2 = blocks.pop()
+            v1, w1, c1 = blocks.pop()
+            blocks.append([(v1 * w1 + v2 * w2) / (w1 + w2), w1 + w2, c1 + c2])
+    return np.concatenate([[v] * c for v, _, c in blocks])
+
+
+def _tail_power(knots, ratios):
+    """The slope of log ratio over log distance on the far half of the
+    knots (at least two, of positive distance), within [0, _MAX_POWER]."""
+    positive = np.flatnonzero(knots > 0)
+    tail = positive[len(positive) // 2 :]
+    if tail.size < 2:
+        return _DEFAULT_POWER
+    slope = np.polyfit(np.log(knots[tail]), np.log(ratios[tail]), 1)[0]
+    return float(np.clip(slope, 0.0, _MAX_POWER))
+
+
+def _order_statistics(scores):
+    """The sorted scores (n, T), thinned to ``MAX_SCORES`` evenly spaced
+    order statistics."""
+    ordered = np.sort(scores, axis=0)
+    if len(ordered) <= MAX_SCORES:
+        return ordered
+    return ordered[np.linspace(0, len(ordered) - 1, MAX_SCORES).round().astype(int)]

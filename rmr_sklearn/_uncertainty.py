@@ -1,0 +1,326 @@
+"""Calibrated uncertainty for every estimator that predicts: ``calibrate``,
+``predict_interval``, and the calibrated std of ``predict`` and
+``predict_grid``.
+
+:class:`CalibratesPredictions` is mixed into
+:class:`~rmr_sklearn._base.PredictsRows`, so every estimator that predicts
+from its own fitted model gets it; :class:`DelegatesCalibration` into
+:class:`~rmr_sklearn._base.DelegatesToFitted`, for the meta-estimators. The
+relation and the intervals are the engine's
+(:mod:`rmr_sklearn._calibration`); this module only asks the estimator for
+its held-out predictions and keeps the result.
+
+An estimator supports :meth:`~CalibratesPredictions.calibrate` by defining
+three hooks (besides those of ``PredictsRows``):
+
+``_held_out_predictions(data, plan, rows)``
+    ``data`` is the :class:`~rmr_sklearn._base.TrainingData` of the rows
+    given to ``calibrate``, ``plan`` a
+    :class:`~rmr_sklearn._calibration.CalibrationPlan` (a group label per
+    row, and for each held-out set the groups its model leaves out), ``rows``
+    the numpy X of each held-out set's evaluated rows. It returns
+    ``(predictions, stds)``: for each held-out set, the predictions (n, T) at
+    its rows of a model fitted without the groups it leaves out, and the
+    posterior std (n, T) of that model there, or ``stds=None`` when the model
+    has no posterior.
+``_uncertainty_calibration()``
+    The kept :class:`~rmr_sklearn._calibration.UncertaintyCalibration`, or
+    None (a new fit forgets it).
+``_set_uncertainty_calibration(calibration)``
+    Keep it.
+
+The distance to the training points is measured here, from the
+``_training_domain()`` coverage raster; the posterior std from
+``_row_predictors(True)`` and ``_grid_values(xs, ys, True)``.
+"""
+
+import numpy as np
+from sklearn.utils.validation import check_array, check_is_fitted
+
+from rmr_sklearn._calibration import (
+    calibration_plan,
+    coarse_axis,
+    fit_calibration,
+    grid_distance,
+    group_occupancy,
+    held_out_distance,
+    interpolation_matrix,
+    near_distance,
+    row_distance,
+)
+
+__all__ = ["CalibratesPredictions", "DelegatesCalibration"]
+
+_PREDICT_CHECKS = {"dtype": [np.float64, np.float32]}
+
+
+def _check_coverage(coverage):
+    if not (
+        isinstance(coverage, (float, int, np.floating))
+        and not isinstance(coverage, bool)
+        and 0 < coverage < 1
+    ):
+        raise ValueError(
+            "coverage must be a share strictly between 0 and 1, e.g. 0.9; got "
+            f"{coverage!r}."
+        )
+    return float(coverage)
+
+
+def _seed_of(estimator):
+    """The calibration's folds' seed: the estimator's integer random_state,
+    else 0 (the folds do not depend on the global random state)."""
+    seed = getattr(estimator, "random_state", None)
+    return int(seed) if isinstance(seed, (int, np.integer)) else 0
+
+
+class CalibratesPredictions:
+    """``calibrate``, ``predict_interval`` and the calibrated std, for an
+    estimator that predicts from its own fitted model (see the module)."""
+
+    def _uncertainty_calibration(self):
+        return None
+
+    def _set_uncertainty_calibration(self, calibration):
+        raise TypeError(
+            f"{type(self).__name__} does not support calibrate yet; its std is "
+            "the posterior's (predict(return_std=True))."
+        )
+
+    def calibrate(self, X, y, sample_weight=None):
+        """Calibrate the predictive std and the intervals out of sample.
+
+        Whole spatial blocks of the training rows are held out (interior
+        blocks, an eighth of the extent on a side: holes with data on every
+        side) and a random tenth of the rows (gaps). One pass sums the
+        statistics of every group, and each held-out set's model is solved
+        from the others with this model's penalty. On the held-out rows the
+        squared residual over the posterior variance is fitted as a
+        non-decreasing function of the distance to the training points; it
+        then multiplies the posterior variance in :meth:`predict`
+        (``return_std=True``) and :meth:`predict_grid`. The residuals over
+        that std give the split-conformal quantiles of
+        :meth:`predict_interval`. It costs about one fit.
+
+        Read more in the :ref:`User Guide <uncertainty>`.
+
+        Parameters
+        ----------
+        X : array-like or dask array of shape (n_samples, n_features)
+            The rows the model was fitted on.
+        y : array-like of shape (n_samples,) or (n_samples, n_targets)
+            Their targets.
+        sample_weight : array-like of shape (n_samples,), default=None
+            Their weights, which the held-out models' statistics use; rows of
+            zero weight are not scored.
+
+        Returns
+        -------
+        self : object
+            The estimator, calibrated until it is fitted again.
+
+        See Also
+        --------
+        predict_interval : The calibrated intervals.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from rmr_sklearn import RMRegressor
+        >>> rng = np.random.RandomState(0)
+        >>> X = rng.uniform(0, 100, size=(3000, 2))
+        >>> y = np.sin(X[:, 0] / 10) + 0.1 * rng.normal(size=3000)
+        >>> model = RMRegressor(n_components=100, random_state=0).fit(X, y)
+        >>> model = model.calibrate(X, y)
+        >>> lower, upper = model.predict_interval(X[:5], coverage=0.9)
+        >>> bool(np.all(lower < upper))
+        True
+        """
+        check_is_fitted(self)
+        data = self._validate_training(X, y, sample_weight, reset=False)
+        plan = calibration_plan(
+            data.X, data.n_samples, self.n_features_in_, _seed_of(self)
+        )
+        rows = [data.rows(evaluated) for evaluated in plan.evaluated]
+        predictions, stds = self._held_out_predictions(
+            data, plan, [X for X, _, _ in rows]
+        )
+        coverage = self._training_domain().coverage
+        if coverage is None:
+            distances = [np.zeros(len(X)) for X, _, _ in rows]
+        else:
+            occupancy = group_occupancy(data.X, plan.labels, plan.n_groups, coverage)
+            distances = [
+                held_out_distance(occupancy, left_out, coverage, X)
+                for (left_out, _), (X, _, _) in zip(plan.held_out, rows, strict=True)
+            ]
+        scored = np.concatenate([weight > 0 for _, _, weight in rows])
+        truth = np.concatenate([Y for _, Y, _ in rows])
+        residuals = truth - np.concatenate(predictions)
+        gap_distances = [d for d, gap in zip(distances, plan.gaps, strict=True) if gap]
+        gap = np.concatenate(
+            [np.full(len(d), gap) for d, gap in zip(distances, plan.gaps, strict=True)]
+        )
+        calibration = fit_calibration(
+            residuals[scored],
+            None if stds is None else np.concatenate(stds)[scored],
+            np.concatenate(distances)[scored],
+            near_distance(np.concatenate(gap_distances or [np.zeros(0)])),
+            gap=gap[scored],
+        )
+        self._set_uncertainty_calibration(calibration)
+        return self
+
+    def predict_interval(self, X, coverage=0.9):
+        """Prediction intervals of a calibrated model (see :meth:`calibrate`).
+
+        The interval is the prediction plus and minus the calibrated std
+        times the split-conformal quantile of the held-out residuals over
+        that std: one quantile for the points near the training points (the
+        gaps), one for those away from them (holes).
+
+        Parameters
+        ----------
+        X : array-like or dask array of shape (n_samples, n_features)
+            Coordinates to predict at.
+        coverage : float, default=0.9
+            The share of new observations the interval should hold, strictly
+            between 0 and 1.
+
+        Returns
+        -------
+        lower : ndarray of shape (n_samples,) or (n_samples, n_targets)
+            Lower bounds (a dask array, computed lazily, for a dask X).
+        upper : ndarray of the same shape
+            Upper bounds.
+        """
+        coverage = _check_coverage(coverage)
+        X = self._validate_rows(X)
+        calibration = self._uncertainty_calibration()
+        if calibration is None:
+            raise ValueError(
+                f"This {type(self).__name__} is not calibrated: predict_interval "
+                "needs the held-out residuals that calibrate measures. Call "
+                "calibrate(X, y) with the training rows after fit."
+            )
+        predict_mean, predict_std = self._row_functions(True)
+        raster = self._training_domain().coverage
+
+        def bounds(X):
+            mean, std = predict_mean(X), predict_std(X)
+            half = calibration.half_width(std, row_distance(raster, X), coverage)
+            return np.concatenate([mean - half, mean + half], axis=1).astype(X.dtype)
+
+        self._warn_if_outside_domain(X)
+        _, n_targets = self._target_shape()
+        (both,) = self._apply_rows(X, [bounds], n_columns=2 * n_targets)
+        lower, upper = both[:, :n_targets], both[:, n_targets:]
+        single_target, _ = self._target_shape()
+        return (lower[:, 0], upper[:, 0]) if single_target else (lower, upper)
+
+    # -- what predict and predict_grid use ----------------------------------
+
+    def _row_functions(self, return_std):
+        """The row functions of ``predict``: the mean, and with
+        ``return_std`` the std, calibrated when the model was."""
+        calibration = self._uncertainty_calibration() if return_std else None
+        if calibration is None:
+            predict_mean, predict_std = self._row_predictors(return_std)
+            return [predict_mean, predict_std] if return_std else [predict_mean]
+        predict_mean, posterior_std = self._row_predictors(calibration.uses_posterior)
+        raster = self._training_domain().coverage
+
+        def predict_std(X):
+            posterior = None if posterior_std is None else posterior_std(X)
+            std = calibration.std(posterior, row_distance(raster, X))
+            return std.astype(X.dtype, copy=False)
+
+        return [predict_mean, predict_std]
+
+    def _apply_rows(self, X, functions, n_columns=None):
+        """Each function of validated numpy rows (n, T), or (n, n_columns),
+        applied to X: numpy, or lazily per chunk of a dask X. Without
+        ``n_columns`` the results are shaped as y was."""
+        single_target, n_targets = self._target_shape()
+        squeeze = single_target and n_columns is None
+        if not hasattr(X, "__dask_graph__"):
+            results = [function(X) for function in functions]
+            return [values[:, 0] for values in results] if squeeze else results
+        from rmr_sklearn._dask import dask_predict
+
+        def on_chunks(predict_rows):
+            def predict_chunk(chunk):
+                chunk = check_array(
+                    chunk, estimator=type(self).__name__, **_PREDICT_CHECKS
+                )
+                values = predict_rows(chunk)
+                return values[:, 0] if squeeze else values
+
+            width = None if squeeze else (n_columns or n_targets)
+            return dask_predict(predict_chunk, X, width)
+
+        return [on_chunks(function) for function in functions]
+
+    def _grids(self, xs, ys, return_std):
+        """The grid of values and, with ``return_std``, of the std: the
+        calibrated one when the model was, whose posterior std (if a feature)
+        is evaluated on at most 48 x 48 points and interpolated, as it costs
+        M² a point."""
+        calibration = self._uncertainty_calibration() if return_std else None
+        if calibration is None:
+            return self._grid_values(xs, ys, return_std)
+        grid, _ = self._grid_values(xs, ys, False)
+        distance = grid_distance(self._training_domain().coverage, xs, ys)
+        posterior = None
+        if calibration.uses_posterior:
+            xc, yc = coarse_axis(xs), coarse_axis(ys)
+            _, coarse = self._grid_values(xc, yc, True)
+            wx, wy = interpolation_matrix(xs, xc), interpolation_matrix(ys, yc)
+            variance = np.einsum("yi,tij,xj->yxt", wy, coarse**2, wx, optimize=True)
+            posterior = np.sqrt(np.maximum(variance, 0.0))
+        std = calibration.std(posterior, distance)
+        return grid, np.moveaxis(std, -1, 0).astype(grid.dtype, copy=False)
+
+
+class DelegatesCalibration:
+    """``calibrate`` and ``predict_interval`` of a meta-estimator, delegated
+    to its fitted estimator (see
+    :class:`~rmr_sklearn._base.DelegatesToFitted`)."""
+
+    def calibrate(self, X, y, sample_weight=None):
+        """Calibrate the fitted model's std and intervals out of sample (see
+        :meth:`RMRegressor.calibrate`).
+
+        Parameters
+        ----------
+        X : array-like or dask array of shape (n_samples, n_features)
+            The rows the estimator was fitted on.
+        y : array-like of shape (n_samples,) or (n_samples, n_targets)
+            Their targets.
+        sample_weight : array-like of shape (n_samples,), default=None
+            Their weights.
+
+        Returns
+        -------
+        self : object
+            The estimator, its fitted model calibrated.
+        """
+        self._fitted_estimator().calibrate(X, y, sample_weight=sample_weight)
+        return self
+
+    def predict_interval(self, X, coverage=0.9):
+        """Prediction intervals of the calibrated model (see
+        :meth:`RMRegressor.predict_interval`).
+
+        Parameters
+        ----------
+        X : array-like or dask array of shape (n_samples, n_features)
+            Coordinates to predict at.
+        coverage : float, default=0.9
+            The share of new observations the interval should hold.
+
+        Returns
+        -------
+        lower, upper : ndarray of shape (n_samples,) or (n_samples, n_targets)
+        """
+        return self._fitted_estimator().predict_interval(X, coverage=coverage)

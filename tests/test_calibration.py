@@ -1,0 +1,131 @@
+import pickle
+
+import numpy as np
+import pytest
+
+from rmr_sklearn._calibration import (
+    GAP_SHARE,
+    N_BLOCK_FOLDS,
+    UncertaintyCalibration,
+    calibration_plan,
+    coarse_axis,
+    fit_calibration,
+    grid_distance,
+    group_occupancy,
+    held_out_distance,
+    interpolation_matrix,
+    near_distance,
+    row_distance,
+)
+from rmr_sklearn._domain import Coverage
+
+
+def grid_points(n=60):
+    xs = np.arange(n, dtype=float)
+    return np.column_stack([np.tile(xs, n), np.repeat(xs, n)])
+
+
+def test_plan_holds_out_blocks_and_gaps():
+    X = grid_points()
+    plan = calibration_plan(X, len(X), 2, seed=0)
+    gap = N_BLOCK_FOLDS + 1
+    assert plan.n_groups == N_BLOCK_FOLDS + 2
+    assert abs(np.mean(plan.labels == gap) - GAP_SHARE) < 0.02
+    # Every block fold's model leaves the gaps out too; the gaps' only them.
+    assert all(gap in left_out for left_out, _ in plan.held_out)
+    assert plan.held_out[-1] == ((gap,), gap) and plan.gaps[-1]
+    for (_, group), rows in zip(plan.held_out, plan.evaluated, strict=True):
+        assert np.all(plan.labels[rows] == group)
+
+
+def test_plan_without_two_columns_is_random_folds():
+    X = np.random.RandomState(0).normal(size=(500, 3))
+    plan = calibration_plan(X, len(X), 3, seed=0)
+    assert all(plan.gaps)
+    assert np.bincount(plan.labels).min() >= 500 // plan.n_groups
+
+
+def test_interpolation_matrix_is_linear_and_constant_beyond():
+    knots = np.array([0.0, 1.0, 3.0])
+    weights = interpolation_matrix(np.array([-1.0, 0.5, 2.0, 5.0]), knots)
+    np.testing.assert_allclose(weights.sum(axis=1), 1.0)
+    np.testing.assert_allclose(weights @ knots, [0.0, 0.5, 2.0, 3.0])
+    assert coarse_axis(np.arange(10.0), 4).tolist() == [0.0, 3.0, 6.0, 9.0]
+
+
+def test_distances_agree_on_rows_and_grids_and_see_holes():
+    X = grid_points()
+    keep = ~np.all((X >= 20) & (X < 40), axis=1)  # a 20 x 20 hole
+    box = np.array([[0.0, 59.0], [0.0, 59.0]])
+    coverage = Coverage.of_points(X[keep], box)
+    xs = ys = np.linspace(-5.0, 64.0, 23)
+    points = np.column_stack([np.tile(xs, ys.size), np.repeat(ys, xs.size)])
+    np.testing.assert_allclose(
+        grid_distance(coverage, xs, ys).ravel(), row_distance(coverage, points)
+    )
+    centre = row_distance(coverage, np.array([[29.5, 29.5], [5.0, 5.0]]))
+    assert centre[0] == pytest.approx(10.0, abs=1.0)
+    assert centre[1] < 0.5
+
+
+def test_held_out_distance_leaves_the_groups_out():
+    X = grid_points(40)
+    labels = (X[:, 0] >= 20).astype(int)  # the right half is group 1
+    coverage = Coverage.of_points(X, np.array([[0.0, 39.0], [0.0, 39.0]]))
+    occupancy = group_occupancy(X, labels, 2, coverage)
+    far = held_out_distance(occupancy, (1,), coverage, np.array([[39.0, 10.0]]))
+    near = held_out_distance(occupancy, (), coverage, np.array([[39.0, 10.0]]))
+    assert far[0] == pytest.approx(20.0, abs=1.0) and near[0] < 0.5
+
+
+def synthetic_residuals(n=6000, seed=0):
+    rng = np.random.RandomState(seed)
+    distance = np.concatenate([rng.uniform(0, 1, n // 2), rng.uniform(1, 20, n // 2)])
+    posterior = np.full((n, 1), 2.0)
+    truth_std = posterior[:, 0] * (1 + distance)
+    residuals = (truth_std * rng.normal(size=n))[:, None]
+    return residuals, posterior, distance, truth_std
+
+
+def test_fit_calibration_learns_the_growth_with_distance():
+    residuals, posterior, distance, truth_std = synthetic_residuals()
+    calibration = fit_calibration(residuals, posterior, distance, near=1.0)
+    assert np.all(np.diff(calibration.ratios[:, 0]) >= 0)
+    std = calibration.std(posterior, distance)[:, 0]
+    far = distance > 5
+    assert np.median(std[far] / truth_std[far]) == pytest.approx(1.0, abs=0.15)
+    # Gaussian scores: the 90% quantile of |z| is 1.645 in both classes.
+    np.testing.assert_allclose(calibration.quantile(0.9)[:, 0], 1.645, atol=0.12)
+    lower = calibration.quantile(0.5)[:, 0]
+    assert np.all(lower < calibration.quantile(0.9)[:, 0])
+    # Beyond the table: a power law, still growing.
+    assert calibration.ratio(np.array([40.0]))[0, 0] > calibration.ratios[-1, 0]
+
+
+def test_fit_calibration_without_posterior_is_on_the_residuals_scale():
+    residuals, _, distance, truth_std = synthetic_residuals()
+    calibration = fit_calibration(residuals, None, distance, near=1.0)
+    assert not calibration.uses_posterior
+    std = calibration.std(None, distance)[:, 0]
+    near = distance <= 1
+    assert np.mean(std[near]) == pytest.approx(np.mean(truth_std[near]), rel=0.2)
+
+
+def test_heavy_tails_widen_the_conformal_quantile():
+    rng = np.random.RandomState(0)
+    n = 4000
+    residuals = rng.standard_t(2.5, size=(n, 1))
+    calibration = fit_calibration(residuals, np.ones((n, 1)), np.zeros(n), near=0.0)
+    std = calibration.std(np.ones((n, 1)), np.zeros(n))
+    half = calibration.half_width(std, np.zeros(n), 0.9)
+    assert np.mean(np.abs(residuals) <= half) == pytest.approx(0.9, abs=0.02)
+
+
+def test_calibration_pickles_and_near_distance():
+    residuals, posterior, distance, _ = synthetic_residuals(600)
+    calibration = fit_calibration(residuals, posterior, distance, near=1.0)
+    copy = pickle.loads(pickle.dumps(calibration))
+    assert isinstance(copy, UncertaintyCalibration)
+    np.testing.assert_array_equal(copy.ratios, calibration.ratios)
+    assert near_distance(np.arange(101.0)) == pytest.approx(95.0)
+    assert near_distance(np.zeros(0)) == 0.0

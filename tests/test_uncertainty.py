@@ -1,0 +1,145 @@
+import pickle
+import warnings
+
+import numpy as np
+import pytest
+
+from rmr_sklearn import BaggedRMR, RMRegressor, RMRegressorCV
+from rmr_sklearn.datasets import make_terrain
+
+
+@pytest.fixture(scope="module")
+def holed():
+    """A terrain with a square hole, its training rows and the hole's rows."""
+    X, y = make_terrain(1500, extent=1000.0, random_state=0)
+    hole = np.all((X >= 400) & (X < 600), axis=1)
+    return X[~hole], y[~hole], X[hole], y[hole]
+
+
+def small(**params):
+    params = {"weight_scale": 6.0, "alpha": 1.0, **params}
+    return RMRegressor(n_components=80, random_state=0, **params)
+
+
+@pytest.fixture(scope="module")
+def calibrated(holed):
+    X, y, _, _ = holed
+    return small().fit(X, y).calibrate(X, y)
+
+
+def test_calibrated_std_sees_the_hole(holed, calibrated):
+    _, _, X_hole, y_hole = holed
+    pred, std = calibrated.predict(X_hole, return_std=True)
+    rmse = np.sqrt(np.mean((y_hole - pred) ** 2))
+    assert 0.5 <= np.mean(std) / rmse <= 2.0
+    lower, upper = calibrated.predict_interval(X_hole, coverage=0.9)
+    assert np.mean((y_hole >= lower) & (y_hole <= upper)) >= 0.8
+    narrow = calibrated.predict_interval(X_hole, coverage=0.5)
+    assert np.all(narrow[1] - narrow[0] < upper - lower)
+
+
+def test_predict_interval_needs_calibration_and_a_coverage(holed, calibrated):
+    X, y, X_hole, _ = holed
+    with pytest.raises(ValueError, match="calibrate"):
+        small().fit(X, y).predict_interval(X_hole)
+    for coverage in (0.0, 1.0, 90, "0.9"):
+        with pytest.raises(ValueError, match="strictly between 0 and 1"):
+            calibrated.predict_interval(X_hole, coverage=coverage)
+
+
+def test_grid_std_is_the_rows_std(calibrated):
+    xs, ys = np.linspace(0, 1000, 30), np.linspace(0, 1000, 20)
+    grid, grid_std = calibrated.predict_grid(xs, ys, return_std=True)
+    points = np.column_stack([np.tile(xs, ys.size), np.repeat(ys, xs.size)])
+    _, std = calibrated.predict(points, return_std=True)
+    np.testing.assert_allclose(grid_std.ravel(), std, rtol=1e-6)
+
+
+def test_large_grid_std_interpolates_the_posterior(calibrated):
+    xs = ys = np.linspace(0, 1000, 150)
+    _, grid_std = calibrated.predict_grid(xs, ys, return_std=True)
+    points = np.column_stack([np.tile(xs, ys.size), np.repeat(ys, xs.size)])
+    _, std = calibrated.predict(points, return_std=True)
+    assert np.median(np.abs(grid_std.ravel() / std - 1)) < 0.05
+
+
+def test_a_new_fit_forgets_compact_and_pickle_keep(holed, calibrated):
+    X, y, X_hole, _ = holed
+    model = pickle.loads(pickle.dumps(calibrated))
+    np.testing.assert_array_equal(
+        model.predict_interval(X_hole)[0], calibrated.predict_interval(X_hole)[0]
+    )
+    model.fit(X, y)
+    with pytest.raises(ValueError, match="not calibrated"):
+        model.predict_interval(X_hole)
+    model.calibrate(X, y).compact()
+    assert model._uncertainty_calibration() is not None
+    # The calibrated std multiplies the posterior's, which compact dropped.
+    with pytest.raises(ValueError, match="compact"):
+        model.predict_interval(X_hole)
+
+
+def test_skops_round_trip(tmp_path, calibrated, holed):
+    pytest.importorskip("skops")
+    from rmr_sklearn.io import load_model, save_model
+
+    save_model(calibrated, tmp_path / "model.skops")
+    loaded = load_model(tmp_path / "model.skops")
+    X_hole = holed[2]
+    np.testing.assert_array_equal(
+        loaded.predict_interval(X_hole)[1], calibrated.predict_interval(X_hole)[1]
+    )
+
+
+@pytest.mark.parametrize("combine", ["pooled", "average"])
+def test_bagged_calibrates(holed, combine):
+    X, y, X_hole, y_hole = holed
+    model = BaggedRMR(small(), n_estimators=2, combine=combine, random_state=0)
+    model.fit(X, y).calibrate(X, y)
+    pred, std = model.predict(X_hole, return_std=True)
+    lower, upper = model.predict_interval(X_hole)
+    assert np.all(lower <= pred) and np.all(pred <= upper)
+    uses_posterior = model.estimator_._uncertainty_calibration().uses_posterior
+    assert uses_posterior == (combine == "pooled")
+
+
+def test_cv_calibrates_its_best_estimator(holed):
+    X, y, X_hole, _ = holed
+    search = RMRegressorCV(n_components=[40, 80], alphas=[1.0], weight_scales=[6.0])
+    search.set_params(random_state=0).fit(X, y).calibrate(X, y)
+    lower, upper = search.predict_interval(X_hole)
+    np.testing.assert_array_equal(
+        (lower, upper), search.best_estimator_.predict_interval(X_hole)
+    )
+
+
+def test_dask_gives_the_numpy_results(holed, calibrated):
+    da = pytest.importorskip("dask.array")
+    X, y, X_hole, _ = holed
+    model = small().fit(X, y)
+    model.calibrate(da.from_array(X, chunks=700), da.from_array(y, chunks=700))
+    np.testing.assert_allclose(
+        model._uncertainty_calibration().ratios,
+        calibrated._uncertainty_calibration().ratios,
+        rtol=1e-6,
+    )
+    lower, upper = model.predict_interval(da.from_array(X_hole, chunks=100))
+    np.testing.assert_allclose(lower.compute(), calibrated.predict_interval(X_hole)[0])
+    _, std = model.predict(da.from_array(X_hole, chunks=100), return_std=True)
+    np.testing.assert_allclose(
+        std.compute(), calibrated.predict(X_hole, return_std=True)[1], rtol=1e-6
+    )
+
+
+def test_other_inputs_and_solvers():
+    rng = np.random.RandomState(0)
+    X = rng.uniform(-2, 2, size=(800, 3))
+    y = np.column_stack([np.sin(X).sum(axis=1), np.cos(X[:, 0])])
+    model = small().fit(X, y).calibrate(X, y)
+    lower, upper = model.predict_interval(X[:10])
+    assert lower.shape == upper.shape == (10, 2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sgd = small(solver="sgd", max_iter=2).fit(X, y)
+    with pytest.raises(ValueError, match="solver='sgd'"):
+        sgd.calibrate(X, y)

@@ -1,197 +1,257 @@
-"""Calibration of ``RMRegressor.predict(X, return_std=True)``.
+"""Calibrated uncertainty: ``RMRegressor().fit(...).calibrate(...)`` at random
+gaps and in holes.
 
-The predictive standard deviation is the Bayesian reading of the ridge model
-(``RidgePosterior``: the coefficients' posterior spread at X plus the noise
-variance estimated from the residuals). Three measurements, all with
-``RMRegressor`` at its defaults:
+Each scenario is one of ``bench_holes.py``'s (the same data, holes and a
+random 10% of the other points held out as gaps), plus the synthetic terrain
+of the issue (a 160 m square hole at three seeds). The default RMRegressor
+is fitted on the rest, then calibrated on the same rows. By region (the
+gaps, each hole):
 
-1. planet (the paper's data), its fixed 70/30 split: the share of held-out
-   residuals within +-1 predicted std (target: 60-76%), within +-2 std
-   (Gaussian reference: 95%), and the test RMSE.
-2. A synthetic terrain (``make_terrain``, 1000 m square, 20,000 points) with a
-   160 m x 160 m square hole cut out of the interior and a random 10% of the
-   remaining points held out as "random gaps": the mean std in the hole over
-   the mean std at the gaps (target: at least 3x), the +-1 std coverage and
-   the RMSE at the gaps and in the hole; one row per seed (hole position and
-   terrain), then the median.
-3. The Jacksboro DEM, a 70/30 random split: the +-1 std coverage on the test
-   set (informative only, no target).
+1. what the held-out error grows with: Spearman's rank correlation of
+   |residual| with the distance to the nearest training point, the
+   posterior std (uncalibrated) and the sparsity (minus the number of
+   training points within 5 median spacings);
+2. the calibrated std: mean std / RMSE (target 0.7-1.4 at gaps, 0.5-2 in
+   every hole), +-1 std coverage, the 90% interval's coverage (target 85-95%
+   at gaps, >= 80% in every hole) and its mean width, beside the oracle's
+   width at the gaps (twice the empirical 90% quantile of |residual|; target
+   <= 1.5x), and the share of the squared error held by the 10% of points
+   with the largest std (target >= 30%; a constant std gives 10%), within
+   the region and over all held-out points;
+3. the cost: calibration time over fit time (target <= 3x), and the std on
+   a 2000 x 2000 grid over the values alone (target <= 2x).
 
-    python benchmarks/bench_uncertainty.py [--planet PATH]
+    python benchmarks/bench_uncertainty.py [--planet PATH] [--only NAME ...]
 """
 
 import argparse
+import time
+import warnings
+from pathlib import Path
 
 import numpy as np
-from _common import DEFAULT_PLANET, planet_split
-from sklearn.model_selection import train_test_split
+from _common import DEFAULT_PLANET
+from scipy.spatial import cKDTree
+from scipy.stats import spearmanr
 
 from rmr_sklearn import RMRegressor
-from rmr_sklearn.datasets import load_jacksboro_dem, make_terrain
+from rmr_sklearn.datasets import load_jacksboro_dem, load_xyz, make_terrain
 
 SEED = 0
-TERRAIN_SEEDS = (0, 1, 2)
-TERRAIN_EXTENT = 1000.0
-TERRAIN_POINTS = 20_000
-HOLE_SIDE = 160.0
-HOLE_MARGIN = 100.0  # the hole keeps this far from the terrain's edges
 GAP_SHARE = 0.1
-ONE_STD_TARGET = (0.60, 0.76)
-RATIO_TARGET = 3.0
+COVERAGE = 0.9
+GRID_SIDE = 2000
 
 
-def default_model():
-    return RMRegressor(random_state=SEED, n_jobs=-1)
+def cut(X, y, holes, seed):
+    """Training rows, gap rows and one row mask per square hole
+    ``(x_min, y_min, side)``, as bench_holes cuts them."""
+    in_hole = [
+        (X[:, 0] >= x0) & (X[:, 0] < x0 + s) & (X[:, 1] >= y0) & (X[:, 1] < y0 + s)
+        for x0, y0, s in holes
+    ]
+    outside = ~np.any(in_hole, axis=0)
+    gaps = outside & (np.random.RandomState(seed).uniform(size=len(y)) < GAP_SHARE)
+    return outside & ~gaps, gaps, in_hole
 
 
-def coverage(y_true, y_pred, y_std, k):
-    """Share of residuals within +-k predicted standard deviations."""
-    return float(np.mean(np.abs(y_true - y_pred) <= k * y_std))
-
-
-def rmse(y_true, y_pred):
-    return float(np.sqrt(np.mean((y_true - y_pred) ** 2)))
-
-
-def verdict(passed):
-    return "PASS" if passed else "FAIL"
-
-
-def fit_and_predict(X_train, y_train, X_test):
-    model = default_model().fit(X_train, y_train)
-    return model.predict(X_test, return_std=True)
-
-
-def measure_planet(path):
-    """Target 1: +-1 and +-2 std coverage and RMSE on planet's test split."""
-    print("== planet: held-out calibration (70/30 split) ==")
-    split = planet_split(path)
-    if split is None:
-        print("skipped\n")
-        return
-    X_train, X_test, y_train, y_test = split
-    y_pred, y_std = fit_and_predict(X_train, y_train, X_test)
-    one, two = (coverage(y_test, y_pred, y_std, k) for k in (1, 2))
-    low, high = ONE_STD_TARGET
-    print(f"n_train={len(y_train)}  n_test={len(y_test)}")
-    print(f"{'measure':<22}{'value':>10}  target")
-    print(
-        f"{'within +-1 std':<22}{one:>10.1%}  {low:.0%}-{high:.0%}  "
-        f"{verdict(low <= one <= high)}"
-    )
-    print(f"{'within +-2 std':<22}{two:>10.1%}  (Gaussian 95%)")
-    print(f"{'mean predicted std':<22}{float(np.mean(y_std)):>10.3f}")
-    print(f"{'test RMSE':<22}{rmse(y_test, y_pred):>10.3f}")
-    print()
-
-
-def terrain_with_hole(seed):
-    """The terrain's points split into training rows, random gaps and the
-    square hole: ``(X_train, y_train, X_gaps, y_gaps, X_hole, y_hole, corner)``."""
-    X, y = make_terrain(TERRAIN_POINTS, extent=TERRAIN_EXTENT, random_state=seed)
-    rng = np.random.RandomState(seed)
-    corner = rng.uniform(HOLE_MARGIN, TERRAIN_EXTENT - HOLE_MARGIN - HOLE_SIDE, 2)
-    in_hole = np.all((X >= corner) & (X < corner + HOLE_SIDE), axis=1)
-    rest = np.flatnonzero(~in_hole)
-    gaps = rng.permutation(rest)[: int(round(GAP_SHARE * rest.size))]
-    is_gap = np.zeros(len(y), dtype=bool)
-    is_gap[gaps] = True
-    train = ~in_hole & ~is_gap
-    return X[train], y[train], X[is_gap], y[is_gap], X[in_hole], y[in_hole], corner
-
-
-def measure_terrain_seed(seed):
-    X_train, y_train, X_gaps, y_gaps, X_hole, y_hole, corner = terrain_with_hole(seed)
-    model = default_model().fit(X_train, y_train)
-    gap_pred, gap_std = model.predict(X_gaps, return_std=True)
-    hole_pred, hole_std = model.predict(X_hole, return_std=True)
-    return {
-        "seed": seed,
-        "corner": corner,
-        "n_hole": len(y_hole),
-        "std_gaps": float(np.mean(gap_std)),
-        "std_hole": float(np.mean(hole_std)),
-        "ratio": float(np.mean(hole_std) / np.mean(gap_std)),
-        "cov_gaps": coverage(y_gaps, gap_pred, gap_std, 1),
-        "cov_hole": coverage(y_hole, hole_pred, hole_std, 1),
-        "rmse_gaps": rmse(y_gaps, gap_pred),
-        "rmse_hole": rmse(y_hole, hole_pred),
-    }
-
-
-def measure_terrain():
-    """Target 2: the std in a square hole against the std at random gaps."""
-    print(
-        f"== terrain: {HOLE_SIDE:.0f} m square hole vs random {GAP_SHARE:.0%} gaps "
-        f"({TERRAIN_POINTS} points, {TERRAIN_EXTENT:.0f} m square) =="
-    )
-    header = (
-        f"{'seed':<8}{'hole at (x, y)':>16}{'n_hole':>8}{'std gaps':>10}"
-        f"{'std hole':>10}{'ratio':>8}{'cov1 gaps':>11}{'cov1 hole':>11}"
-        f"{'rmse gaps':>11}{'rmse hole':>11}"
-    )
-    print(header)
-    rows = [measure_terrain_seed(seed) for seed in TERRAIN_SEEDS]
-    for row in rows:
-        x, y = row["corner"]
-        print(
-            f"{row['seed']:<8}{f'({x:.0f}, {y:.0f})':>16}{row['n_hole']:>8}"
-            f"{row['std_gaps']:>10.3f}{row['std_hole']:>10.3f}{row['ratio']:>8.2f}"
-            f"{row['cov_gaps']:>11.1%}{row['cov_hole']:>11.1%}"
-            f"{row['rmse_gaps']:>11.3f}{row['rmse_hole']:>11.3f}"
-        )
-    median = {
-        key: float(np.median([row[key] for row in rows]))
-        for key in (
-            "std_gaps",
-            "std_hole",
-            "ratio",
-            "cov_gaps",
-            "cov_hole",
-            "rmse_gaps",
-            "rmse_hole",
-        )
-    }
-    print(
-        f"{'median':<8}{'':>16}{'':>8}"
-        f"{median['std_gaps']:>10.3f}{median['std_hole']:>10.3f}"
-        f"{median['ratio']:>8.2f}{median['cov_gaps']:>11.1%}"
-        f"{median['cov_hole']:>11.1%}{median['rmse_gaps']:>11.3f}"
-        f"{median['rmse_hole']:>11.3f}"
-    )
-    passed = sum(row["ratio"] >= RATIO_TARGET for row in rows)
-    print(
-        f"hole/gaps std ratio: median {median['ratio']:.2f}x, target >= "
-        f"{RATIO_TARGET:.0f}x: {verdict(median['ratio'] >= RATIO_TARGET)} "
-        f"({passed} of {len(rows)} seeds reach it)"
-    )
-    print()
-
-
-def measure_dem():
-    """Informative: +-1 std coverage on the Jacksboro DEM's 30% test split."""
-    print("== Jacksboro DEM: held-out calibration (70/30 random split) ==")
+def dem_scenario():
     dem = load_jacksboro_dem()
-    X_train, X_test, y_train, y_test = train_test_split(
-        dem.data, dem.target, test_size=0.3, random_state=SEED
+    rows, cols = dem.grid_shape
+    keep = np.arange(rows * cols).reshape(rows, cols)[::2, ::2].ravel()
+    X, y = dem.data[keep], dem.target[keep]
+    dx = abs(dem.data[1, 0] - dem.data[0, 0])
+    dy = abs(dem.data[cols, 1] - dem.data[0, 1])
+    cell = float(np.hypot(dx, dy) / np.sqrt(2))
+    width, height = np.ptp(X, axis=0)
+    holes = [
+        (0.15 * width, 0.2 * height, 10 * cell),
+        (0.6 * width, 0.15 * height, 25 * cell),
+        (0.35 * width, 0.55 * height, 50 * cell),
+    ]
+    return X, y, holes
+
+
+def window_scenario():
+    dem = load_jacksboro_dem()
+    rows, cols = dem.grid_shape
+    cells = np.arange(rows * cols).reshape(rows, cols)[100:161, 150:237].ravel()
+    keep = cells[np.random.RandomState(SEED).uniform(size=cells.size) < 0.5]
+    X, y = dem.data[keep], dem.target[keep]
+    cell = float(abs(dem.data[1, 0] - dem.data[0, 0]))
+    low, span = X.min(axis=0), np.ptp(X, axis=0)
+    return X, y, [(low[0] + 0.4 * span[0], low[1] + 0.35 * span[1], 16 * cell)]
+
+
+def terrain_scenario():
+    X, y = make_terrain(20_000, extent=1000.0, noise=1.0, random_state=SEED)
+    return X, y, [(150.0, 600.0, 80.0), (500.0, 250.0, 160.0)]
+
+
+def terrain_seed_scenario(seed):
+    def scenario():
+        X, y = make_terrain(20_000, extent=1000.0, random_state=seed)
+        corner = np.random.RandomState(seed).uniform(100.0, 740.0, 2)
+        return X, y, [(corner[0], corner[1], 160.0)]
+
+    return scenario
+
+
+def planet_scenario(path):
+    def scenario():
+        if not Path(path).is_file():
+            return None
+        planet = load_xyz(path)
+        X, y = planet.data, planet.target
+        low, span = X.min(axis=0), np.ptp(X, axis=0)
+        side = 0.1 * float(span.max())
+        return X, y, [(low[0] + 0.45 * span[0], low[1] + 0.45 * span[1], side)]
+
+    return scenario
+
+
+def top_share(std, residual, share=0.1):
+    """Share of the squared error held by the ``share`` largest stds."""
+    top = np.argsort(-std)[: max(1, int(round(share * len(std))))]
+    return float(np.sum(residual[top] ** 2) / np.sum(residual**2))
+
+
+def growth(X_train, X_q, residual, posterior_std):
+    """Spearman's rho of |residual| with distance, posterior std, sparsity."""
+    tree = cKDTree(X_train)
+    spacing = float(np.median(tree.query(X_train[:5000], k=2)[0][:, 1]))
+    distance = tree.query(X_q)[0]
+    density = tree.query_ball_point(X_q, r=5 * spacing, return_length=True)
+    error = np.abs(residual)
+    return [
+        spearmanr(error, feature)[0] for feature in (distance, posterior_std, -density)
+    ]
+
+
+def measure(name, scenario):
+    data = scenario()
+    if data is None:
+        print(f"== {name}: data not found, skipped ==\n")
+        return []
+    X, y, holes = data
+    train, gaps, in_hole = cut(X, y, holes, SEED)
+    model = RMRegressor(random_state=SEED)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        start = time.perf_counter()
+        model.fit(X[train], y[train])
+        fit_s = time.perf_counter() - start
+        regions = [("gaps", gaps)] + [
+            (f"hole {side:.4g}", mask)
+            for (_, _, side), mask in zip(holes, in_hole, strict=True)
+        ]
+        posterior = [model.predict(X[m], return_std=True)[1] for _, m in regions]
+        start = time.perf_counter()
+        model.calibrate(X[train], y[train])
+        calibrate_s = time.perf_counter() - start
+        results = [
+            (*model.predict(X[m], return_std=True), *model.predict_interval(X[m]))
+            for _, m in regions
+        ]
+    print(
+        f"== {name}: {train.sum()} training points; fit {fit_s:.1f} s, calibrate "
+        f"{calibrate_s:.1f} s ({calibrate_s / fit_s:.2f}x, target <= 3x) =="
     )
-    y_pred, y_std = fit_and_predict(X_train, y_train, X_test)
-    print(f"n_train={len(y_train)}  n_test={len(y_test)}  (informative, no target)")
-    print(f"{'measure':<22}{'value':>10}")
-    print(f"{'within +-1 std':<22}{coverage(y_test, y_pred, y_std, 1):>10.1%}")
-    print(f"{'within +-2 std':<22}{coverage(y_test, y_pred, y_std, 2):>10.1%}")
-    print(f"{'mean predicted std':<22}{float(np.mean(y_std)):>10.3f}")
-    print(f"{'test RMSE':<22}{rmse(y_test, y_pred):>10.3f}")
+    print(
+        f"{'region':<12}{'n':>6}{'rho d':>7}{'rho post':>9}{'rho sparse':>11}"
+        f"{'rmse':>10}{'std/rmse':>9}{'cov1':>7}{'cov90':>7}{'width':>10}"
+        f"{'oracle':>10}{'top10':>7}"
+    )
+    rows = []
+    oracle = None
+    for (label, mask), post, (pred, std, low, high) in zip(
+        regions, posterior, results, strict=True
+    ):
+        residual = y[mask] - pred
+        rho = growth(X[train], X[mask], residual, post)
+        rmse = float(np.sqrt(np.mean(residual**2)))
+        width = float(np.mean(high - low))
+        if label == "gaps":
+            oracle = 2 * float(np.quantile(np.abs(residual), COVERAGE))
+        row = {
+            "data": name,
+            "region": label,
+            "ratio": float(np.mean(std)) / rmse,
+            "cov90": float(np.mean((y[mask] >= low) & (y[mask] <= high))),
+            "width": width,
+            "oracle": oracle if label == "gaps" else None,
+            "top10": top_share(std, residual),
+            "residual": residual,
+            "std": std,
+        }
+        rows.append(row)
+        print(
+            f"{label:<12}{mask.sum():>6}{rho[0]:>7.2f}{rho[1]:>9.2f}{rho[2]:>11.2f}"
+            f"{rmse:>10.4g}{row['ratio']:>9.2f}"
+            f"{float(np.mean(np.abs(residual) <= std)):>7.1%}{row['cov90']:>7.1%}"
+            f"{width:>10.4g}{(oracle if label == 'gaps' else np.nan):>10.4g}"
+            f"{row['top10']:>7.1%}"
+        )
+    every = np.concatenate([row["residual"] for row in rows])
+    every_std = np.concatenate([row["std"] for row in rows])
+    print(f"all held-out points: top-10% std share {top_share(every_std, every):.1%}")
     print()
+    return rows
+
+
+def grid_cost():
+    """The std on a 2000 x 2000 grid against the values alone."""
+    X, y = make_terrain(20_000, extent=1000.0, random_state=SEED)
+    model = RMRegressor(random_state=SEED).fit(X, y).calibrate(X, y)
+    xs = ys = np.linspace(0.0, 1000.0, GRID_SIDE)
+    start = time.perf_counter()
+    model.predict_grid(xs, ys)
+    values_s = time.perf_counter() - start
+    start = time.perf_counter()
+    model.predict_grid(xs, ys, return_std=True)
+    both_s = time.perf_counter() - start
+    print(
+        f"== {GRID_SIDE} x {GRID_SIDE} grid (terrain, calibrated): values "
+        f"{values_s:.2f} s, values and std {both_s:.2f} s "
+        f"({both_s / values_s:.2f}x, target <= 2x) ==\n"
+    )
+
+
+def verdicts(rows):
+    gap_rows = [row for row in rows if row["region"] == "gaps"]
+    hole_rows = [row for row in rows if row["region"] != "gaps"]
+    checks = [
+        ("std/rmse 0.7-1.4 at gaps", [0.7 <= r["ratio"] <= 1.4 for r in gap_rows]),
+        ("std/rmse 0.5-2 in holes", [0.5 <= r["ratio"] <= 2 for r in hole_rows]),
+        ("90% covers 85-95% at gaps", [0.85 <= r["cov90"] <= 0.95 for r in gap_rows]),
+        ("90% covers >= 80% in holes", [r["cov90"] >= 0.8 for r in hole_rows]),
+        ("width <= 1.5x oracle", [r["width"] <= 1.5 * r["oracle"] for r in gap_rows]),
+        ("top-10% std >= 30% at gaps", [r["top10"] >= 0.3 for r in gap_rows]),
+    ]
+    for label, passed in checks:
+        verdict = "PASS" if all(passed) else "FAIL"
+        print(f"{label:<30} {sum(passed)} of {len(passed)}: {verdict}")
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--planet", default=str(DEFAULT_PLANET))
+    scenarios = {
+        "planet": planet_scenario(parser.parse_known_args()[0].planet),
+        "dem": dem_scenario,
+        "window": window_scenario,
+        "terrain": terrain_scenario,
+        **{f"terrain-{s}": terrain_seed_scenario(s) for s in (0, 1, 2)},
+    }
+    parser.add_argument("--only", nargs="+", choices=[*scenarios, "grid"])
     args = parser.parse_args()
-    measure_planet(args.planet)
-    measure_terrain()
-    measure_dem()
+    rows = []
+    for name, scenario in scenarios.items():
+        if args.only is None or name in args.only:
+            rows += measure(name, scenario)
+    if args.only is None or "grid" in args.only:
+        grid_cost()
+    verdicts(rows)
 
 
 if __name__ == "__main__":

@@ -29,8 +29,10 @@ from rmr_sklearn._model_selection import BlockKFold
 from rmr_sklearn._solve import RidgePosterior, solve_ridge
 
 __all__ = [
+    "field_at",
     "CalibrationPlan",
     "UncertaintyCalibration",
+    "block_of",
     "calibration_plan",
     "coarse_axis",
     "fit_calibration",
@@ -39,7 +41,9 @@ __all__ = [
     "held_out_distance",
     "held_out_predictions",
     "interpolation_matrix",
+    "local_scale_field",
     "near_distance",
+    "residual_sums",
     "row_distance",
 ]
 
@@ -59,8 +63,19 @@ MAX_BINS = 12
 NEAR_QUANTILE = 0.95
 # Scores kept per conformal class (order statistics, evenly spaced).
 MAX_SCORES = 2000
+# Away from the data the errors of a hole move together: the far quantile is
+# also at least this quantile, over the held-out blocks of at least
+# MIN_BLOCK_ROWS rows, of each block's own quantile (kept at BLOCK_LEVELS).
+BLOCK_SHARE = 0.75
+MIN_BLOCK_ROWS = 10
+BLOCK_LEVELS = np.linspace(0.5, 0.99, 50)
 # Beyond the table, the variance ratio grows as distance**power.
 _DEFAULT_POWER, _MAX_POWER = 2.0, 4.0
+# The local scale of the residuals: each cell's mean squared training
+# residual over a window of about this many points, shrunk towards the global
+# mean as if it held this many more at that mean.
+LOCAL_POINTS = 30
+LOCAL_PRIOR = 10.0
 # The posterior std of a grid is evaluated on at most this many points per
 # axis and interpolated: it is smooth, and per point it costs M² a point.
 COARSE_GRID_POINTS = 48
@@ -147,6 +162,15 @@ def _block_labels(X, n_samples, seed):
         f"calibrate holds out {N_BLOCK_FOLDS} folds of spatial blocks, but the "
         "training rows occupy fewer blocks; calibrate on more rows."
     )
+
+
+def block_of(box, X):
+    """The calibration block of each row (a grid of ``BLOCKS_PER_SIDE``
+    blocks per column over ``box``), one integer per row."""
+    low, width = box[:, 0], np.maximum(box[:, 1] - box[:, 0], 1e-300)
+    cells = np.floor((np.asarray(X, np.float64) - low) / width * BLOCKS_PER_SIDE)
+    cells = np.clip(cells.astype(np.int64), 0, BLOCKS_PER_SIDE - 1)
+    return np.ravel_multi_index(tuple(cells.T), (BLOCKS_PER_SIDE,) * X.shape[1])
 
 
 def _subsample(rows, size, rng):
@@ -249,7 +273,7 @@ def held_out_distance(occupancy, left_out, coverage, X):
     ``left_out``."""
     kept = np.delete(occupancy, list(left_out), axis=0).any(axis=0)
     field = _distance_field(kept, coverage.cell)
-    return _field_at(field, coverage, X)
+    return field_at(field, coverage, X)
 
 
 def row_distance(coverage, X):
@@ -260,17 +284,21 @@ def row_distance(coverage, X):
     if coverage is None:
         return np.zeros(len(X))
     field = _distance_field(coverage.occupied(), coverage.cell)
-    return _field_at(field, coverage, X)
+    return field_at(field, coverage, X)
 
 
-def _field_at(field, coverage, X):
+def field_at(field, coverage, X, *, beyond=True):
+    """A cell-centred field of ``coverage``'s raster interpolated bilinearly
+    at rows X, constant beyond the centres, plus (``beyond``, for distances)
+    the distance to the raster for rows outside it."""
     X = np.asarray(X, dtype=np.float64)
     index = (X - coverage.origin) / coverage.cell - 0.5
     limit = np.array(coverage.shape) - 1
     clamped = np.clip(index, 0, limit)
     values = ndimage.map_coordinates(field, clamped.T, order=1, mode="nearest")
-    outside = np.hypot(*((index - clamped) * coverage.cell).T)
-    return values + outside
+    if not beyond:
+        return values
+    return values + np.hypot(*((index - clamped) * coverage.cell).T)
 
 
 def grid_distance(coverage, xs, ys):
@@ -315,7 +343,65 @@ def coarse_axis(axis, size=COARSE_GRID_POINTS):
     return np.linspace(axis.min(), axis.max(), size)
 
 
+def residual_sums(X, squared, coverage):
+    """Per cell of ``coverage``'s raster, the sum of ``squared`` (n,) over
+    the rows X in it and their number: two (n_x, n_y) arrays."""
+    shape = np.array(coverage.shape)
+    index = np.floor((np.asarray(X, np.float64) - coverage.origin) / coverage.cell)
+    index = np.clip(index.astype(np.intp), 0, shape - 1)
+    flat = np.ravel_multi_index(tuple(index.T), coverage.shape)
+    size = int(np.prod(shape))
+    sums = np.bincount(flat, weights=squared, minlength=size).reshape(coverage.shape)
+    counts = np.bincount(flat, minlength=size).reshape(coverage.shape)
+    return sums, counts.astype(np.float64)
+
+
+def local_scale_field(sums, counts):
+    """The local scale of the residuals relative to their global RMS, per
+    cell: the RMS over a square window of about ``LOCAL_POINTS`` points,
+    shrunk towards the global one (``LOCAL_PRIOR`` points' worth); cells with
+    no point in their window take their nearest window's."""
+    total = counts.sum()
+    if total == 0 or sums.sum() == 0:
+        return np.ones(counts.shape)
+    mean = sums.sum() / total
+    per_cell = total / max(np.count_nonzero(counts), 1)
+    side = int(np.clip(np.ceil(np.sqrt(LOCAL_POINTS / per_cell)), 1, 63)) | 1
+    window_sums = ndimage.uniform_filter(sums, side, mode="constant") * side**2
+    window_counts = ndimage.uniform_filter(counts, side, mode="constant") * side**2
+    empty = window_counts < 0.5
+    if empty.all():
+        return np.ones(counts.shape)
+    ratio = (window_sums + LOCAL_PRIOR * mean) / (window_counts + LOCAL_PRIOR) / mean
+    if empty.any():
+        nearest = ndimage.distance_transform_edt(
+            empty, return_distances=False, return_indices=True
+        )
+        ratio = ratio[tuple(nearest)]
+    return np.sqrt(np.maximum(ratio, 0.0))
+
+
+def _grid_field(field, origin, cell, xs, ys):
+    """A cell-centred field interpolated bilinearly at the grid ``xs`` x
+    ``ys``, (n_y, n_x), constant beyond the centres."""
+    centres = [
+        origin[axis] + (np.arange(field.shape[axis]) + 0.5) * cell for axis in (0, 1)
+    ]
+    wx = interpolation_matrix(xs, centres[0])
+    wy = interpolation_matrix(ys, centres[1])
+    return wy @ field.T @ wx.T
+
+
 # -- the relation --------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Raster:
+    """The geometry :func:`_field_at` reads from a coverage."""
+
+    origin: np.ndarray
+    cell: float
+    shape: tuple
 
 
 @dataclass(frozen=True)
@@ -349,6 +435,16 @@ class UncertaintyCalibration:
     max_distance : float
         The largest distance of a held-out row: beyond it the relation is
         extrapolated.
+    scale_field : ndarray of shape (n_x, n_y) or None
+        The local scale of the training residuals relative to their global
+        RMS, per cell of a raster of origin ``field_origin`` and side
+        ``field_cell`` (the coverage's); None where there is none (inputs of
+        other than 2 columns): a scale of 1.
+    field_origin : ndarray of shape (2,) or None
+    field_cell : float
+    block_quantiles : ndarray of shape (n_blocks, len(BLOCK_LEVELS), T) or None
+        Each held-out block's quantiles of its far rows' scores; the far
+        class's quantile is at least their ``BLOCK_SHARE`` quantile.
     """
 
     knots: np.ndarray
@@ -359,40 +455,65 @@ class UncertaintyCalibration:
     n_scores: tuple
     uses_posterior: bool
     max_distance: float
+    scale_field: np.ndarray | None = None
+    field_origin: np.ndarray | None = None
+    field_cell: float = 0.0
+    block_quantiles: np.ndarray | None = None
+
+    def local_scale(self, X):
+        """The local scale of the residuals at rows X (n, 2), (n,)."""
+        if self.scale_field is None:
+            return np.ones(len(X))
+        return field_at(self.scale_field, self._raster(), X, beyond=False)
+
+    def grid_local_scale(self, xs, ys):
+        """The local scale at the grid ``xs`` x ``ys``, (n_y, n_x)."""
+        if self.scale_field is None:
+            return np.ones((ys.size, xs.size))
+        return _grid_field(self.scale_field, self.field_origin, self.field_cell, xs, ys)
+
+    def _raster(self):
+        return _Raster(self.field_origin, self.field_cell, self.scale_field.shape)
 
     def ratio(self, distance):
         """The variance ratio at ``distance`` (any shape), (..., T)."""
-        d = np.asarray(distance, dtype=np.float64)
-        flat = d.ravel()
-        out = np.empty((flat.size, self.ratios.shape[1]))
-        last = self.knots[-1]
-        beyond = flat > last
-        for t in range(self.ratios.shape[1]):
-            out[:, t] = np.interp(flat, self.knots, self.ratios[:, t])
-            if beyond.any() and last > 0:
-                out[beyond, t] = (
-                    self.ratios[-1, t] * (flat[beyond] / last) ** self.power[t]
-                )
-        return out.reshape(*d.shape, -1)
+        return _ratio(self.knots, self.ratios, self.power, distance)
 
-    def std(self, posterior_std, distance):
+    def std(self, posterior_std, distance, local_scale=None):
         """The calibrated std from the posterior std (..., T), or None when
-        it is not a feature, and the distance (...)."""
+        it is not a feature, the distance (...) and the local scale (...)."""
         scale = np.sqrt(self.ratio(distance))
+        if local_scale is not None:
+            scale = scale * np.asarray(local_scale)[..., None]
         if posterior_std is None:
             return scale
         return np.asarray(posterior_std) * scale
 
     def quantile(self, coverage):
-        """The split-conformal quantile of each class at ``coverage``, (2, T):
-        the ``ceil((n + 1) coverage)``-th smallest score of the class, its
-        largest when that is beyond n."""
+        """The conformal quantile of each class at ``coverage``, (2, T): the
+        ``ceil((n + 1) coverage)``-th smallest score of the class (its
+        largest when that is beyond n); for the far class at least the
+        ``BLOCK_SHARE`` quantile over held-out blocks of their own."""
         quantiles = []
         for sorted_scores, n in zip(self.scores, self.n_scores, strict=True):
             rank = min(math.ceil((n + 1) * coverage), n)
             position = (rank - 1) * (len(sorted_scores) - 1) / max(n - 1, 1)
             quantiles.append(sorted_scores[int(round(position))])
-        return np.array(quantiles)
+        quantiles = np.array(quantiles)
+        if self.block_quantiles is not None:
+            per_block = np.stack(
+                [
+                    [
+                        np.interp(coverage, BLOCK_LEVELS, block[:, t])
+                        for t in range(block.shape[1])
+                    ]
+                    for block in self.block_quantiles
+                ]
+            )
+            quantiles[1] = np.maximum(
+                quantiles[1], np.quantile(per_block, BLOCK_SHARE, axis=0)
+            )
+        return quantiles
 
     def half_width(self, std, distance, coverage):
         """Half the width of the interval at ``coverage``: the class's
@@ -402,7 +523,16 @@ class UncertaintyCalibration:
         return np.where(far, quantile[1], quantile[0]) * std
 
 
-def fit_calibration(residuals, posterior_std, distance, near, gap=None):
+def fit_calibration(
+    residuals,
+    posterior_std,
+    distance,
+    near,
+    gap=None,
+    local_scale=None,
+    field=None,
+    block=None,
+):
     """The :class:`UncertaintyCalibration` of held-out residuals.
 
     Parameters
@@ -422,17 +552,34 @@ def fit_calibration(residuals, posterior_std, distance, near, gap=None):
         spatial block. Near the data only gaps are scored: a block's rows
         that are near the data lie at its edge, with data on one side only.
         None takes every row as a gap.
+    local_scale : ndarray of shape (n,), default=None
+        The local scale of the residuals at the rows (see
+        :func:`local_scale_field`); None is 1.
+    field : tuple, default=None
+        ``(scale_field, origin, cell)`` to keep, from which
+        :meth:`UncertaintyCalibration.local_scale` reads the local scale.
+    block : ndarray of int of shape (n,), default=None
+        The spatial block of each row, for the far class's per-block
+        quantiles; None gives none.
 
     Returns
     -------
     calibration : UncertaintyCalibration
     """
-    if gap is not None:
-        kept = np.asarray(gap) | (np.asarray(distance) > near)
-        residuals, distance = residuals[kept], distance[kept]
-        posterior_std = None if posterior_std is None else posterior_std[kept]
     residuals = np.asarray(residuals, dtype=np.float64)
-    base = 1.0 if posterior_std is None else np.maximum(posterior_std, 1e-300)
+    distance = np.asarray(distance, dtype=np.float64)
+    local_scale = np.ones(len(distance)) if local_scale is None else local_scale
+    kept = np.ones(len(distance), dtype=bool)
+    if gap is not None:
+        kept = np.asarray(gap) | (distance > near)
+    residuals, distance, local_scale = (
+        residuals[kept],
+        distance[kept],
+        local_scale[kept],
+    )
+    block = None if block is None else np.asarray(block)[kept]
+    base = np.ones_like(residuals) if posterior_std is None else posterior_std[kept]
+    base = np.maximum(base * local_scale[:, None], 1e-300)
     z2 = (residuals / base) ** 2
     bins = _distance_bins(distance, near)
     knots = np.array([distance[rows].mean() for rows in bins])
@@ -441,27 +588,83 @@ def fit_calibration(residuals, posterior_std, distance, near, gap=None):
     ratios = np.column_stack(
         [_non_decreasing(means[:, t], counts) for t in range(z2.shape[1])]
     )
+    far = knots > near
+    if far.any():
+        ratios[far] *= _block_factor(z2, distance > near, block)
+        ratios = np.column_stack(
+            [_non_decreasing(ratios[:, t], counts) for t in range(z2.shape[1])]
+        )
     ratios = np.maximum(ratios, np.finfo(np.float64).tiny)
     power = np.array([_tail_power(knots, ratios[:, t]) for t in range(z2.shape[1])])
-    relation = UncertaintyCalibration(
-        knots, ratios, power, near, (), (), posterior_std is not None, 0.0
+    scores = np.abs(residuals) / (
+        base * np.sqrt(_ratio(knots, ratios, power, distance))
     )
-    std = relation.std(None if posterior_std is None else base, distance)
-    scores = np.abs(residuals) / np.maximum(std, 1e-300)
     classes = [distance <= near, distance > near]
     if classes[1].sum() < 20 or classes[0].sum() < 20:
         classes = [np.ones(len(distance), dtype=bool)] * 2
-    kept = tuple(_order_statistics(scores[rows]) for rows in classes)
+    scale_field, origin, cell = (None, None, 0.0) if field is None else field
     return UncertaintyCalibration(
         knots,
         ratios,
         power,
         near,
-        kept,
+        tuple(_order_statistics(scores[rows]) for rows in classes),
         tuple(int(rows.sum()) for rows in classes),
         posterior_std is not None,
         float(np.max(distance)) if len(distance) else 0.0,
+        scale_field,
+        origin,
+        cell,
+        _block_quantiles(scores, distance > near, block),
     )
+
+
+def _block_factor(z2, far, block):
+    """How much more the ``BLOCK_SHARE`` quantile, over held-out blocks of
+    ``MIN_BLOCK_ROWS`` far rows or more, of each block's mean squared score
+    is than the mean over all far rows, (T,), at least 1: a hole's errors
+    move together, so its std is calibrated against the worse blocks, not
+    the average one."""
+    if block is None:
+        return np.ones(z2.shape[1])
+    means = [
+        z2[far & (block == label)].mean(axis=0)
+        for label in np.unique(block[far])
+        if np.count_nonzero(far & (block == label)) >= MIN_BLOCK_ROWS
+    ]
+    if len(means) < 3:
+        return np.ones(z2.shape[1])
+    pooled = z2[far].mean(axis=0)
+    return np.maximum(np.quantile(np.array(means), BLOCK_SHARE, axis=0) / pooled, 1.0)
+
+
+def _block_quantiles(scores, far, block):
+    """Each block's quantiles at ``BLOCK_LEVELS`` of its far rows' scores,
+    (n_blocks, n_levels, T), for the blocks of ``MIN_BLOCK_ROWS`` far rows
+    or more; None for fewer than 3 such blocks."""
+    if block is None:
+        return None
+    tables = []
+    for label in np.unique(block[far]):
+        rows = far & (block == label)
+        if rows.sum() >= MIN_BLOCK_ROWS:
+            tables.append(np.quantile(scores[rows], BLOCK_LEVELS, axis=0))
+    return np.stack(tables) if len(tables) >= 3 else None
+
+
+def _ratio(knots, ratios, power, distance):
+    """The variance ratio of the table ``knots``, ``ratios`` and its tail
+    ``power`` at ``distance`` (any shape), (..., T)."""
+    d = np.asarray(distance, dtype=np.float64)
+    flat = d.ravel()
+    out = np.empty((flat.size, ratios.shape[1]))
+    last = knots[-1]
+    beyond = flat > last
+    for t in range(ratios.shape[1]):
+        out[:, t] = np.interp(flat, knots, ratios[:, t])
+        if beyond.any() and last > 0:
+            out[beyond, t] = ratios[-1, t] * (flat[beyond] / last) ** power[t]
+    return out.reshape(*d.shape, -1)
 
 
 def near_distance(gap_distances):

@@ -38,14 +38,18 @@ import numpy as np
 from sklearn.utils.validation import check_array, check_is_fitted
 
 from rmr_sklearn._calibration import (
+    block_of,
     calibration_plan,
     coarse_axis,
+    field_at,
     fit_calibration,
     grid_distance,
     group_occupancy,
     held_out_distance,
     interpolation_matrix,
+    local_scale_field,
     near_distance,
+    residual_sums,
     row_distance,
 )
 
@@ -161,15 +165,60 @@ class CalibratesPredictions:
         gap = np.concatenate(
             [np.full(len(d), gap) for d, gap in zip(distances, plan.gaps, strict=True)]
         )
+        field, local_scale, blocks = None, None, None
+        if coverage is not None:
+            box = self._training_domain().box
+            blocks = block_of(box, np.concatenate([X for X, _, _ in rows]))[scored]
+            scale_field = self._residual_scale_field(data, coverage)
+            field = (scale_field, coverage.origin.copy(), float(coverage.cell))
+            local_scale = np.concatenate(
+                [field_at(scale_field, coverage, X, beyond=False) for X, _, _ in rows]
+            )[scored]
         calibration = fit_calibration(
             residuals[scored],
             None if stds is None else np.concatenate(stds)[scored],
             np.concatenate(distances)[scored],
             near_distance(np.concatenate(gap_distances or [np.zeros(0)])),
             gap=gap[scored],
+            local_scale=local_scale,
+            field=field,
+            block=blocks,
         )
         self._set_uncertainty_calibration(calibration)
         return self
+
+    def _residual_scale_field(self, data, coverage):
+        """The local scale of the fitted model's residuals on the training
+        rows, per cell of the coverage raster (one prediction pass)."""
+        predict_mean, _ = self._row_predictors(False)
+
+        def sums(X, Y, weight):
+            squared = np.where(weight > 0, (Y - predict_mean(X)) ** 2, 0.0)
+            return residual_sums(X, squared.mean(axis=1), coverage)
+
+        if not data.is_dask:
+            total = sums(data.X, data.Y, data.sample_weight)
+        else:
+            import dask
+
+            weight = data.sample_weight
+            if weight is None:
+                weight = dask.array.ones(data.n_samples, chunks=data.X.chunks[0])
+            Y = data.Y if data.Y.ndim == 2 else data.Y[:, None]
+            parts = [
+                dask.delayed(sums)(x, y, w)
+                for x, y, w in zip(
+                    data.X.to_delayed()[:, 0],
+                    Y.rechunk((data.X.chunks[0], -1)).to_delayed()[:, 0],
+                    weight.rechunk(data.X.chunks[0]).to_delayed(),
+                    strict=True,
+                )
+            ]
+            computed = dask.compute(*parts)
+            total = tuple(
+                np.sum([part[i] for part in computed], axis=0) for i in (0, 1)
+            )
+        return local_scale_field(*total)
 
     def predict_interval(self, X, coverage=0.9):
         """Prediction intervals of a calibrated model (see :meth:`calibrate`).
@@ -218,6 +267,46 @@ class CalibratesPredictions:
         single_target, _ = self._target_shape()
         return (lower[:, 0], upper[:, 0]) if single_target else (lower, upper)
 
+    def predict_grid_interval(self, xs, ys, *, coverage=0.9, mask_distance=None):
+        """Prediction intervals of a calibrated model on a grid (see
+        :meth:`predict_interval` and :meth:`predict_grid`).
+
+        Parameters
+        ----------
+        xs : array-like of shape (n_x,)
+            First coordinates of the grid's columns.
+        ys : array-like of shape (n_y,)
+            Second coordinates of the grid's rows.
+        coverage : float, default=0.9
+            The share of new observations the interval should hold.
+        mask_distance : float, default=None
+            Give NaN where the nearest training point is farther than this.
+
+        Returns
+        -------
+        lower, upper : ndarray of shape (n_y, n_x), or (n_targets, n_y, n_x)
+            The bounds, rows along y.
+        """
+        coverage = _check_coverage(coverage)
+        calibration = self._uncertainty_calibration()
+        if calibration is None:
+            raise ValueError(
+                f"This {type(self).__name__} is not calibrated: "
+                "predict_grid_interval needs the held-out residuals that "
+                "calibrate measures. Call calibrate(X, y) with the training rows "
+                "after fit."
+            )
+        grid, std = self.predict_grid(
+            xs, ys, return_std=True, mask_distance=mask_distance
+        )
+        xs, ys = np.ravel(xs).astype(np.float64), np.ravel(ys).astype(np.float64)
+        distance = grid_distance(self._training_domain().coverage, xs, ys)
+        shape = std.shape
+        std = std.reshape(-1, ys.size, xs.size)
+        half = calibration.half_width(np.moveaxis(std, 0, -1), distance, coverage)
+        half = np.moveaxis(half, -1, 0).reshape(shape)
+        return grid - half, grid + half
+
     # -- what predict and predict_grid use ----------------------------------
 
     def _row_functions(self, return_std):
@@ -232,7 +321,8 @@ class CalibratesPredictions:
 
         def predict_std(X):
             posterior = None if posterior_std is None else posterior_std(X)
-            std = calibration.std(posterior, row_distance(raster, X))
+            distance, scale = row_distance(raster, X), calibration.local_scale(X)
+            std = calibration.std(posterior, distance, scale)
             return std.astype(X.dtype, copy=False)
 
         return [predict_mean, predict_std]
@@ -278,7 +368,8 @@ class CalibratesPredictions:
             wx, wy = interpolation_matrix(xs, xc), interpolation_matrix(ys, yc)
             variance = np.einsum("yi,tij,xj->yxt", wy, coarse**2, wx, optimize=True)
             posterior = np.sqrt(np.maximum(variance, 0.0))
-        std = calibration.std(posterior, distance)
+        scale = calibration.grid_local_scale(xs, ys)
+        std = calibration.std(posterior, distance, scale)
         return grid, np.moveaxis(std, -1, 0).astype(grid.dtype, copy=False)
 
 
@@ -324,3 +415,24 @@ class DelegatesCalibration:
         lower, upper : ndarray of shape (n_samples,) or (n_samples, n_targets)
         """
         return self._fitted_estimator().predict_interval(X, coverage=coverage)
+
+    def predict_grid_interval(self, xs, ys, *, coverage=0.9, mask_distance=None):
+        """Prediction intervals of the calibrated model on a grid (see
+        :meth:`RMRegressor.predict_grid_interval`).
+
+        Parameters
+        ----------
+        xs, ys : array-like of shape (n_x,) and (n_y,)
+            The grid's coordinates.
+        coverage : float, default=0.9
+            The share of new observations the interval should hold.
+        mask_distance : float, default=None
+            Give NaN where the nearest training point is farther than this.
+
+        Returns
+        -------
+        lower, upper : ndarray of shape (n_y, n_x), or (n_targets, n_y, n_x)
+        """
+        return self._fitted_estimator().predict_grid_interval(
+            xs, ys, coverage=coverage, mask_distance=mask_distance
+        )

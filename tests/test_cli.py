@@ -252,6 +252,25 @@ def test_grid_mask_distance(fitted, tmp_path, capsys):
     assert np.isfinite(grid[:, xs < 990]).all()
 
 
+def test_grid_calibrated_std_and_interval_bounds(fitted, tmp_path, capsys):
+    points, models = fitted
+    model = tmp_path / "calibrated.skops"
+    assert main(["fit", str(points), "-o", str(model), *FAST, "--calibrate"]) == 0
+    argv = ["grid", model, "--spacing", 50, "-o", tmp_path / "g.npy"]
+    status, out, _ = _run(capsys, *argv, "--std", "--interval", 0.9)
+    assert status == 0 and "g_lower.npy" in out and "g_upper.npy" in out
+    grid, std = np.load(tmp_path / "g.npy"), np.load(tmp_path / "g_std.npy")
+    lower, upper = np.load(tmp_path / "g_lower.npy"), np.load(tmp_path / "g_upper.npy")
+    assert np.all(lower < grid) and np.all(grid < upper)
+    assert std.shape == grid.shape and np.all(std > 0)
+    corners = load_model(model).predict_interval(load_model(model).domain_.T)
+    assert np.all(corners[0] < corners[1])
+    # Without --calibrate there are no intervals to write.
+    argv = ["grid", models["full.skops"], "--spacing", 50, "-o", tmp_path / "h.npy"]
+    _assert_user_error(capsys, [*argv, "--interval", 0.9], "--calibrate")
+    _assert_user_error(capsys, [*argv, "--interval", 1.5], "between 0 and 1")
+
+
 def test_a_grid_outside_the_domain_warns_on_one_line(fitted, tmp_path, capsys):
     _, models = fitted
     status, _, err = _run(

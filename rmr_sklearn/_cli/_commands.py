@@ -52,6 +52,9 @@ def _fit(args):
     with progress(len(points.z), args.quiet, "fit"):
         model.fit(X, points.z)
     seconds = time.perf_counter() - start
+    if args.calibrate:
+        with progress(len(points.z), args.quiet, "calibrate"):
+            model.calibrate(X, points.z)
     if args.compact:
         model.compact()
     model.point_cloud_ = {
@@ -162,6 +165,8 @@ def _grid(args):
     outputs = [args.output]
     if args.std:
         outputs.append(_suffixed(args.output, "_std"))
+    if args.interval is not None:
+        outputs += [_suffixed(args.output, tail) for tail in ("_lower", "_upper")]
     check_outputs(outputs, [args.model], force=args.force)
     model = load(args.model, allow_pickle=args.allow_pickle)
     if getattr(model, "n_features_in_", None) != 2:
@@ -169,7 +174,7 @@ def _grid(args):
             f"{args.model} holds a model of {model.n_features_in_} input columns; "
             "a grid needs one of x and y."
         )
-    if args.std:
+    if args.std or args.interval is not None:
         check_std(model, args.model)
     set_threads(model, args.n_jobs)
     xmin, xmax, ymin, ymax = _region(args, model)
@@ -186,7 +191,17 @@ def _grid(args):
         xs, ys, return_std=args.std, mask_distance=args.mask_distance
     )
     seconds = time.perf_counter() - start
-    grids = result if args.std else [result]
+    grids = list(result) if args.std else [result]
+    if args.interval is not None:
+        try:
+            grids += model.predict_grid_interval(
+                xs, ys, coverage=args.interval, mask_distance=args.mask_distance
+            )
+        except ValueError as exc:
+            raise UsageError(
+                f"{args.model} holds a model that was not calibrated; fit it with "
+                "rmr fit --calibrate to write --interval bounds."
+            ) from exc
     crs = (getattr(model, "point_cloud_", None) or {}).get("crs")
     is_geotiff = Path(args.output).suffix.lower() in (".tif", ".tiff")
     for path, values in zip(outputs, grids, strict=True):

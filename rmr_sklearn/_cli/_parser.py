@@ -91,6 +91,15 @@ def _positive(text):
     return value
 
 
+def _coverage(text):
+    value = _number(text)
+    if not 0 < value < 1:
+        raise argparse.ArgumentTypeError(
+            f"must be a share strictly between 0 and 1, e.g. 0.9; got {text!r}"
+        )
+    return value
+
+
 def _positive_or_auto(text):
     return text if text == "auto" else _positive(text)
 
@@ -280,6 +289,13 @@ def _fit_options(fit):
         help="save the model without its statistics: a much smaller file, but "
         "no --std and no continued fit",
     )
+    fit.add_argument(
+        "--calibrate",
+        action="store_true",
+        help="calibrate the standard deviation and the intervals out of sample "
+        "(spatial blocks and gaps held out; costs about a fit), for grid --std "
+        "and --interval",
+    )
     _quiet(fit, "progress bar and no summary")
 
 
@@ -336,6 +352,14 @@ def _grid_options(grid):
         help="also write the predictive standard deviation to OUT with '_std' "
         "before the extension (needs a model saved without --compact; costs "
         "about a fit)",
+    )
+    grid.add_argument(
+        "--interval",
+        metavar="C",
+        type=_coverage,
+        help="also write the bounds of the prediction interval of coverage C "
+        "(e.g. 0.9) to OUT with '_lower' and '_upper' before the extension "
+        "(needs a model fitted with --calibrate)",
     )
     _threads(grid)
     _quiet(grid, "summary")

@@ -76,6 +76,11 @@ _DEFAULT_POWER, _MAX_POWER = 2.0, 4.0
 # mean as if it held this many more at that mean.
 LOCAL_POINTS = 30
 LOCAL_PRIOR = 10.0
+# The scale is that RMS ratio to this power: a monotone transform ranks the
+# errors alike, and a tempered one keeps the mean std near the RMSE (a std
+# that varies as much as the errors' RMS has a mean well below it: 0.63 of
+# the RMSE at planet's gaps).
+LOCAL_EXPONENT = 0.5
 # The posterior std of a grid is evaluated on at most this many points per
 # axis and interpolated: it is smooth, and per point it costs M² a point.
 COARSE_GRID_POINTS = 48
@@ -357,15 +362,17 @@ def residual_sums(X, squared, coverage):
 
 
 def local_scale_field(sums, counts):
-    """The local scale of the residuals relative to their global RMS, per
-    cell: the RMS over a square window of about ``LOCAL_POINTS`` points,
-    shrunk towards the global one (``LOCAL_PRIOR`` points' worth); cells with
-    no point in their window take their nearest window's."""
+    """The local scale of the residuals, per cell: the RMS over a square
+    window of about ``LOCAL_POINTS`` points, shrunk towards the global one
+    (``LOCAL_PRIOR`` points' worth), over the global RMS, to the power
+    ``LOCAL_EXPONENT``; cells with no point in their window take their
+    nearest window's."""
     total = counts.sum()
     if total == 0 or sums.sum() == 0:
         return np.ones(counts.shape)
     mean = sums.sum() / total
-    per_cell = total / max(np.count_nonzero(counts), 1)
+    # Points per cell over the raster, which may have more cells than points.
+    per_cell = total / counts.size
     side = int(np.clip(np.ceil(np.sqrt(LOCAL_POINTS / per_cell)), 1, 63)) | 1
     window_sums = ndimage.uniform_filter(sums, side, mode="constant") * side**2
     window_counts = ndimage.uniform_filter(counts, side, mode="constant") * side**2
@@ -378,7 +385,7 @@ def local_scale_field(sums, counts):
             empty, return_distances=False, return_indices=True
         )
         ratio = ratio[tuple(nearest)]
-    return np.sqrt(np.maximum(ratio, 0.0))
+    return np.maximum(ratio, 0.0) ** (LOCAL_EXPONENT / 2)
 
 
 def _grid_field(field, origin, cell, xs, ys):

@@ -85,11 +85,14 @@ class CalibratesPredictions:
     def _uncertainty_calibration(self):
         return None
 
-    def _set_uncertainty_calibration(self, calibration):
+    def _held_out_predictions(self, data, plan, rows):
         raise TypeError(
             f"{type(self).__name__} does not support calibrate yet; its std is "
             "the posterior's (predict(return_std=True))."
         )
+
+    def _set_uncertainty_calibration(self, calibration):
+        self._held_out_predictions(None, None, None)
 
     def calibrate(self, X, y, sample_weight=None):
         """Calibrate the predictive std and the intervals out of sample.
@@ -106,7 +109,7 @@ class CalibratesPredictions:
         that std give the split-conformal quantiles of
         :meth:`predict_interval`. It costs about one fit.
 
-        Read more in the :ref:`User Guide <uncertainty>`.
+        Read more in the :ref:`User Guide <calibrated_uncertainty>`.
 
         Parameters
         ----------

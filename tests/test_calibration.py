@@ -5,16 +5,21 @@ import pytest
 
 from rmr_sklearn._calibration import (
     GAP_SHARE,
+    LOCAL_EXPONENT,
     N_BLOCK_FOLDS,
     UncertaintyCalibration,
+    block_of,
     calibration_plan,
     coarse_axis,
+    field_at,
     fit_calibration,
     grid_distance,
     group_occupancy,
     held_out_distance,
     interpolation_matrix,
+    local_scale_field,
     near_distance,
+    residual_sums,
     row_distance,
 )
 from rmr_sklearn._domain import Coverage
@@ -129,3 +134,22 @@ def test_calibration_pickles_and_near_distance():
     np.testing.assert_array_equal(copy.ratios, calibration.ratios)
     assert near_distance(np.arange(101.0)) == pytest.approx(95.0)
     assert near_distance(np.zeros(0)) == 0.0
+
+
+def test_local_scale_is_larger_where_the_residuals_are():
+    X = grid_points(80)
+    squared = np.where(X[:, 0] < 40, 1.0, 16.0)  # RMS 1 left, 4 right
+    coverage = Coverage.of_points(X, np.array([[0.0, 79.0], [0.0, 79.0]]))
+    sums, counts = residual_sums(X, squared, coverage)
+    assert sums.sum() == pytest.approx(squared.sum()) and counts.sum() == len(X)
+    field = local_scale_field(sums, counts)
+    left = field_at(field, coverage, np.array([[10.0, 40.0]]), beyond=False)
+    right = field_at(field, coverage, np.array([[70.0, 40.0]]), beyond=False)
+    # RMS ratio 4 to the power LOCAL_EXPONENT, less the shrinkage.
+    assert 1.3 < right[0] / left[0] <= 4.0**LOCAL_EXPONENT
+
+
+def test_blocks_tile_the_box():
+    box = np.array([[0.0, 8.0], [0.0, 8.0]])
+    X = np.array([[0.5, 0.5], [7.9, 0.5], [8.0, 8.0]])
+    assert block_of(box, X).tolist() == [0, 7 * 8, 63]

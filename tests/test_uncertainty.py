@@ -143,3 +143,14 @@ def test_other_inputs_and_solvers():
         sgd = small(solver="sgd", max_iter=2).fit(X, y)
     with pytest.raises(ValueError, match="solver='sgd'"):
         sgd.calibrate(X, y)
+
+
+def test_an_estimator_without_the_hooks_says_so():
+    from rmr_sklearn._uncertainty import CalibratesPredictions
+
+    class Plain(CalibratesPredictions):
+        pass
+
+    assert Plain()._uncertainty_calibration() is None
+    with pytest.raises(TypeError, match="Plain does not support calibrate"):
+        Plain()._set_uncertainty_calibration(object())

@@ -533,7 +533,9 @@ class PredictsRows(CalibratesPredictions):
             coefficients' posterior spread at X plus the noise, whose variance
             is estimated from the residuals. It needs the statistics the model
             was solved from, which a compact model has dropped. It costs about
-            ``n_samples * n_components**2`` work, like a fit.
+            ``n_samples * n_components**2`` work, like a fit. After
+            :meth:`calibrate`, the calibrated std: calibrated out of sample at
+            gaps and in holes (see :ref:`calibrated_uncertainty`).
 
         Returns
         -------
@@ -566,7 +568,9 @@ class PredictsRows(CalibratesPredictions):
             Second coordinates of the grid's rows.
         return_std : bool, default=False
             Also return the predictive standard deviations (see
-            :meth:`predict`), point by point.
+            :meth:`predict`), point by point; after :meth:`calibrate`, the
+            calibrated ones, whose posterior part is evaluated on at most
+            48 x 48 points and interpolated.
         mask_distance : float, default=None
             Give NaN where the nearest training point is farther than this,
             in the inputs' units (as verde's ``distance_mask``). Distances are

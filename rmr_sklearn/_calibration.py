@@ -344,7 +344,7 @@ def coarse_axis(axis, size=COARSE_GRID_POINTS):
     """At most ``size`` evenly spaced coordinates spanning ``axis``; the axis
     itself when it is as short."""
     if axis.size <= size:
-        return np.sort(axis)
+        return np.unique(axis)  # increasing, as interpolation_matrix needs
     return np.linspace(axis.min(), axis.max(), size)
 
 

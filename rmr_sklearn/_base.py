@@ -570,7 +570,7 @@ class PredictsRows(CalibratesPredictions):
             Also return the predictive standard deviations (see
             :meth:`predict`), point by point; after :meth:`calibrate`, the
             calibrated ones, whose posterior part is evaluated on at most
-            48 x 48 points and interpolated.
+            32 x 32 points and interpolated.
         mask_distance : float, default=None
             Give NaN where the nearest training point is farther than this,
             in the inputs' units (as verde's ``distance_mask``). Distances are

@@ -83,7 +83,7 @@ LOCAL_PRIOR = 10.0
 LOCAL_EXPONENT = 0.5
 # The posterior std of a grid is evaluated on at most this many points per
 # axis and interpolated: it is smooth, and per point it costs M² a point.
-COARSE_GRID_POINTS = 48
+COARSE_GRID_POINTS = 32
 
 
 @dataclass(frozen=True)

@@ -357,7 +357,7 @@ class CalibratesPredictions:
     def _grids(self, xs, ys, return_std):
         """The grid of values and, with ``return_std``, of the std: the
         calibrated one when the model was, whose posterior std (if a feature)
-        is evaluated on at most 48 x 48 points and interpolated, as it costs
+        is evaluated on at most 32 x 32 points and interpolated, as it costs
         M² a point."""
         calibration = self._uncertainty_calibration() if return_std else None
         if calibration is None:
@@ -367,9 +367,13 @@ class CalibratesPredictions:
         posterior = None
         if calibration.uses_posterior:
             xc, yc = coarse_axis(xs), coarse_axis(ys)
-            _, coarse = self._grid_values(xc, yc, True)
+            # Point by point: a grid backend's values there would cost as much
+            # as the whole grid's (the nufft grid's cost barely depends on it).
+            _, posterior_std = self._row_predictors(True)
+            points = np.column_stack([np.tile(xc, yc.size), np.repeat(yc, xc.size)])
+            coarse = posterior_std(points).reshape(yc.size, xc.size, -1)
             wx, wy = interpolation_matrix(xs, xc), interpolation_matrix(ys, yc)
-            variance = np.einsum("yi,tij,xj->yxt", wy, coarse**2, wx, optimize=True)
+            variance = np.einsum("yi,ijt,xj->yxt", wy, coarse**2, wx, optimize=True)
             posterior = np.sqrt(np.maximum(variance, 0.0))
         scale = calibration.grid_local_scale(xs, ys)
         std = calibration.std(posterior, distance, scale)

@@ -21,7 +21,6 @@ import numpy as np
 from sklearn.exceptions import NotFittedError
 from sklearn.utils import check_random_state
 from sklearn.utils.validation import (
-    check_array,
     check_is_fitted,
     check_X_y,
     validate_data,
@@ -55,6 +54,7 @@ from rmr_sklearn._mapping import (
 from rmr_sklearn._model import grid_axis, grid_points
 from rmr_sklearn._parallel import current_progress, thread_count
 from rmr_sklearn._progress import report_step
+from rmr_sklearn._uncertainty import CalibratesPredictions, DelegatesCalibration
 
 __all__ = [
     "DelegatesToFitted",
@@ -449,7 +449,7 @@ class RMRBase:
         return stats
 
 
-class PredictsRows:
+class PredictsRows(CalibratesPredictions):
     """``predict`` and ``predict_grid`` of an estimator that predicts from its
     own fitted model(s): validation of numpy and dask rows, the warning
     outside the training domain, grid masks and output shapes are done here.
@@ -459,7 +459,9 @@ class PredictsRows:
     standard deviations, or None) as (n, T) arrays; ``_grid_values(xs, ys,
     return_std)``, which returns the (T, n_y, n_x) grids; ``_target_shape()``,
     ``(single_target, n_targets)``; and ``_training_domain()``, a
-    :class:`~rmr_sklearn._domain.Domain`.
+    :class:`~rmr_sklearn._domain.Domain`. ``calibrate`` and
+    ``predict_interval`` come from
+    :class:`~rmr_sklearn._uncertainty.CalibratesPredictions`, with its hooks.
     """
 
     def _validate_rows(self, X):
@@ -488,7 +490,9 @@ class PredictsRows:
             coefficients' posterior spread at X plus the noise, whose variance
             is estimated from the residuals. It needs the statistics the model
             was solved from, which a compact model has dropped. It costs about
-            ``n_samples * n_components**2`` work, like a fit.
+            ``n_samples * n_components**2`` work, like a fit. After
+            :meth:`calibrate`, the calibrated std: calibrated out of sample at
+            gaps and in holes (see :ref:`calibrated_uncertainty`).
 
         Returns
         -------
@@ -499,33 +503,9 @@ class PredictsRows:
             Standard deviations, with ``return_std=True``.
         """
         X = self._validate_rows(X)
-        single_target, n_targets = self._target_shape()
-        predict_mean, predict_std = self._row_predictors(return_std)
+        functions = self._row_functions(return_std)
         self._warn_if_outside_domain(X)
-        if hasattr(X, "__dask_graph__"):
-            from rmr_sklearn._dask import dask_predict
-
-            def on_chunks(predict_rows):
-                def predict_chunk(chunk):
-                    chunk = check_array(
-                        chunk, estimator=type(self).__name__, **_PREDICT_CHECKS
-                    )
-                    values = predict_rows(chunk)
-                    return values[:, 0] if single_target else values
-
-                return dask_predict(
-                    predict_chunk, X, None if single_target else n_targets
-                )
-
-            results = [on_chunks(predict_mean)]
-            if return_std:
-                results.append(on_chunks(predict_std))
-        else:
-            results = [predict_mean(X)]
-            if return_std:
-                results.append(predict_std(X))
-            if single_target:
-                results = [values[:, 0] for values in results]
+        results = self._apply_rows(X, functions)
         return tuple(results) if return_std else results[0]
 
     def predict_grid(self, xs, ys, *, return_std=False, mask_distance=None):
@@ -545,7 +525,9 @@ class PredictsRows:
             Second coordinates of the grid's rows.
         return_std : bool, default=False
             Also return the predictive standard deviations (see
-            :meth:`predict`), point by point.
+            :meth:`predict`), point by point; after :meth:`calibrate`, the
+            calibrated ones, whose posterior part is evaluated on at most
+            32 x 32 points and interpolated.
         mask_distance : float, default=None
             Give NaN where the nearest training point is farther than this,
             in the inputs' units (as verde's ``distance_mask``). Distances are
@@ -579,9 +561,7 @@ class PredictsRows:
             masked = (distance > mask_distance).reshape(ys.size, xs.size)
         else:
             self._warn_if_outside_domain(grid_points(xs, ys))
-        results = [
-            grid for grid in self._grid_values(xs, ys, return_std) if grid is not None
-        ]
+        results = [grid for grid in self._grids(xs, ys, return_std) if grid is not None]
         for result in results:
             if masked is not None:
                 result[:, masked] = np.nan
@@ -601,7 +581,7 @@ class PredictsRows:
             )
 
 
-class DelegatesToFitted:
+class DelegatesToFitted(DelegatesCalibration):
     """The prediction API of a meta-estimator that owns a fitted
     :class:`RMRegressor` and delegates to it, as
     :class:`~sklearn.model_selection.GridSearchCV` delegates to its

@@ -1,5 +1,6 @@
 """Random mapping ``s = g(W x + b)``: weight drawing, activations, transformer."""
 
+import warnings
 from dataclasses import dataclass
 from numbers import Integral, Real
 
@@ -27,6 +28,7 @@ __all__ = [
     "feature_map_of",
     "fitted_mapping",
     "mapping_blocks",
+    "warn_if_scaling_does_not_suit",
 ]
 
 # The defaults of every estimator's mapping parameters, in one place. They
@@ -663,3 +665,45 @@ def fitted_mapping(params, n_features, mean, scale, feature_names=None):
     if feature_names is not None:
         mapping.feature_names_in_ = feature_names
     return mapping
+
+
+# A partial_fit batch is "far outside" the standardisation learned from the
+# first batch when more than this share of its rows lie more than this many of
+# the first batch's standard deviations from its mean, in some column.
+_FAR_SHARE, _FAR_DEVIATIONS = 0.01, 4.0
+
+
+def warn_if_scaling_does_not_suit(mapping, X, first_batch):
+    """Warn when a partial_fit's standardisation of ``mapping``, learned from
+    its first batch, does not suit the batch ``X``: a column without spread
+    in the first batch, or a later batch far outside it (data streamed in
+    spatial order)."""
+    if mapping.mean_ is None or mapping.input_bounds is not None:
+        return
+    advice = (
+        "Pass input_bounds (the extent of all the data, e.g. the survey's "
+        "bounds) to set the standardisation up front, or feed the first batch "
+        "from all over the domain."
+    )
+    if first_batch:
+        flat = np.flatnonzero(np.ptp(X, axis=0) == 0)
+        if flat.size:
+            warnings.warn(
+                f"partial_fit learns the standardisation from its first batch, "
+                f"whose column(s) {flat.tolist()} do not vary; they get scale 1, "
+                f"which later batches that do vary will not suit. {advice}",
+                UserWarning,
+                stacklevel=3,
+            )
+        return
+    deviations = np.abs(X - mapping.mean_) / mapping.scale_
+    share = float(np.mean((deviations > _FAR_DEVIATIONS).any(axis=1)))
+    if share > _FAR_SHARE:
+        warnings.warn(
+            f"{share:.0%} of this partial_fit batch's rows lie more than "
+            f"{_FAR_DEVIATIONS:g} standard deviations from the mean of the first "
+            f"batch, from which the standardisation was learned; the model will "
+            f"fit them poorly. {advice}",
+            UserWarning,
+            stacklevel=3,
+        )

@@ -1,9 +1,9 @@
 """RMRegressor: ridge regression in a random mapping space."""
 
 import warnings
+from dataclasses import replace
 from numbers import Integral, Real
 
-import numpy as np
 from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin, clone
 from sklearn.utils import check_random_state
 from sklearn.utils.validation import check_is_fitted
@@ -15,12 +15,14 @@ from rmr_sklearn._base import (
     default_mapping_parameters,
     engine_parameters,
 )
+from rmr_sklearn._calibration import held_out_predictions, held_out_references
 from rmr_sklearn._choosing.penalty import penalty_for, penalty_weights_of
 from rmr_sklearn._compat import Hidden, Interval, StrOptions, fit_context
 from rmr_sklearn._mapping import (
     MAPPING_DEFAULTS,
     MAPPING_PARAMETER_CONSTRAINTS,
     feature_map_of,
+    warn_if_scaling_does_not_suit,
 )
 from rmr_sklearn._model import (
     FittedModel,
@@ -43,46 +45,6 @@ from rmr_sklearn._solve import CLOSED_FORM_SOLVERS
 from rmr_sklearn._stats import block_rows
 
 __all__ = ["RMRegressor", "average_of", "keeps_stats"]
-
-# A partial_fit batch is "far outside" the standardisation learned from the
-# first batch when more than this share of its rows lie more than this many of
-# the first batch's standard deviations from its mean, in some column.
-_FAR_SHARE, _FAR_DEVIATIONS = 0.01, 4.0
-
-
-def _warn_if_scaling_does_not_suit(mapping, X, first_batch):
-    """Warn when partial_fit's standardisation, learned from its first batch,
-    does not suit a batch: a column without spread in the first batch, or a
-    later batch far outside it (data streamed in spatial order)."""
-    if mapping.mean_ is None or mapping.input_bounds is not None:
-        return
-    advice = (
-        "Pass input_bounds (the extent of all the data, e.g. the survey's "
-        "bounds) to set the standardisation up front, or feed the first batch "
-        "from all over the domain."
-    )
-    if first_batch:
-        flat = np.flatnonzero(np.ptp(X, axis=0) == 0)
-        if flat.size:
-            warnings.warn(
-                f"partial_fit learns the standardisation from its first batch, "
-                f"whose column(s) {flat.tolist()} do not vary; they get scale 1, "
-                f"which later batches that do vary will not suit. {advice}",
-                UserWarning,
-                stacklevel=3,
-            )
-        return
-    deviations = np.abs(X - mapping.mean_) / mapping.scale_
-    share = float(np.mean((deviations > _FAR_DEVIATIONS).any(axis=1)))
-    if share > _FAR_SHARE:
-        warnings.warn(
-            f"{share:.0%} of this partial_fit batch's rows lie more than "
-            f"{_FAR_DEVIATIONS:g} standard deviations from the mean of the first "
-            f"batch, from which the standardisation was learned; the model will "
-            f"fit them poorly. {advice}",
-            UserWarning,
-            stacklevel=3,
-        )
 
 
 def keeps_stats(estimator):
@@ -509,6 +471,36 @@ class RMRegressor(
         )
         return grid, as_grid(std, xs, ys)
 
+    # -- what calibrate needs (CalibratesPredictions) ------------------------
+
+    def _uncertainty_calibration(self):
+        return self._model().calibration
+
+    def _set_uncertainty_calibration(self, calibration):
+        self._set_model(replace(self._fitted, calibration=calibration))
+
+    def _held_out_predictions(self, data, plan, rows):
+        """Each held-out set's model, solved with this model's penalty from
+        the groups' statistics (one labelled pass), at its rows."""
+        model = self._fitted
+        references = held_out_references(model, plan)
+        group_stats = self._stats(
+            model.mapping, data, *references, plan.labels, n_groups=plan.n_groups
+        )
+        return held_out_predictions(
+            feature_map_of(model.mapping),
+            group_stats,
+            plan,
+            rows,
+            {
+                "alpha": model.alpha,
+                "solver": model.solver,
+                "fit_intercept": model.fit_intercept,
+                "penalty_weights": model.penalty_weights,
+            },
+            with_posterior=model.stats is not None,
+        )
+
     # -- fitting ------------------------------------------------------------
 
     def _solved(self, mapping, stats, single_target, domain, *, rows=None, alpha=None):
@@ -736,7 +728,7 @@ class RMRegressor(
             self._check_continuation(data)
             mapping, previous = self._fitted.mapping, self._fitted
         if not data.is_dask:
-            _warn_if_scaling_does_not_suit(mapping, data.X, first_call)
+            warn_if_scaling_does_not_suit(mapping, data.X, first_call)
         previous_domain = None if first_call else previous.domain
         if self.solver == "sgd":
             rng = check_random_state(self.random_state)

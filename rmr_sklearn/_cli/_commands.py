@@ -54,7 +54,11 @@ def _fit(args):
     with progress(total, args.quiet, args.prog):
         model.fit(X, points.z)
     seconds = time.perf_counter() - start
-    if not args.keep_stats:
+    if args.calibrate:
+        with progress(len(points.z), args.quiet, "calibrate"):
+            model.calibrate(X, points.z)
+    # A calibrated std multiplies the posterior's, which needs the statistics.
+    if not (args.keep_stats or args.calibrate):
         model.compact()
     model.point_cloud_ = {
         "path": points.path,

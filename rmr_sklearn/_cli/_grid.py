@@ -151,6 +151,8 @@ def grid_command(args):
     outputs = [args.output]
     if args.std:
         outputs.append(_suffixed(args.output, "_std"))
+    if args.interval is not None:
+        outputs += [_suffixed(args.output, tail) for tail in ("_lower", "_upper")]
     check_outputs(outputs, [args.model], force=args.force)
     model = load(args.model, allow_pickle=args.allow_pickle)
     if getattr(model, "n_features_in_", None) != 2:
@@ -158,7 +160,7 @@ def grid_command(args):
             f"{args.model} holds a model of {model.n_features_in_} input columns; "
             "a grid needs one of x and y."
         )
-    if args.std:
+    if args.std or args.interval is not None:
         check_std(model, args.model)
     set_threads(model, args.n_jobs)
     xmin, xmax, ymin, ymax = _region(args, model)
@@ -186,6 +188,16 @@ def grid_command(args):
         start = time.perf_counter()
         grids.append(_std_in_pieces(model, xs, ys, masked, args.quiet, args.prog))
         std_seconds = time.perf_counter() - start
+    if args.interval is not None:
+        try:
+            grids += model.predict_grid_interval(
+                xs, ys, coverage=args.interval, mask_distance=mask_distance
+            )
+        except ValueError as exc:
+            raise UsageError(
+                f"{args.model} holds a model that was not calibrated; fit it with "
+                "rmr fit --calibrate to write --interval bounds."
+            ) from exc
     crs = (getattr(model, "point_cloud_", None) or {}).get("crs")
     is_geotiff = Path(args.output).suffix.lower() in (".tif", ".tiff")
     for path, grid in zip(outputs, grids, strict=True):

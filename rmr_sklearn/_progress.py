@@ -77,7 +77,7 @@ def progress(file=None, *, prefix="rmr_sklearn: "):
     ...     _ = RMRegressor(n_components=20).fit(X, X[:, 0])
     >>> [line.split("] ")[1] for line in lines]  # doctest: +NORMALIZE_WHITESPACE
     ['choosing the weight scale', 'summing the statistics of 200 rows',
-     'choosing the penalty and solving', 'done']
+     'solving', 'done']
     """
     reporter = _Lines(file, prefix)
     token = _reporter.set(reporter)

@@ -37,16 +37,17 @@ from rmr_sklearn._mapping import (
     weighted_mean_and_scale,
 )
 from rmr_sklearn._parallel import single_threaded_blas, thread_count
+from rmr_sklearn._progress import report_step
 from rmr_sklearn._regressor import RMRegressor
 from rmr_sklearn._stats import gram_bytes
 from rmr_sklearn._tiling import Tiling
 
-__all__ = ["TiledRMR"]
+__all__ = ["TILE_COMPONENTS", "TiledRMR"]
 
 # The default tile model: measured on the jacksboro DEM at one coefficient per
 # three training points, 500 features per tile beat 320, 650 and 850 (see
 # docs/tiles.rst).
-_TILE_COMPONENTS = 500
+TILE_COMPONENTS = 500
 # Tiles are sized to hold this many training points per coefficient, and a
 # tile with fewer rows in its support uses fewer features: one per this many
 # rows ...
@@ -218,7 +219,7 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
 
     def _get_estimator(self):
         if self.estimator is None:
-            return RMRegressor(n_components=_TILE_COMPONENTS, sampling="halton")
+            return RMRegressor(n_components=TILE_COMPONENTS, sampling="halton")
         return self.estimator
 
     def _mapping_parameters(self):
@@ -292,6 +293,15 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
         ]
         if isinstance(self.tile_size, str):
             counts = _counts_within(width, side, n_tiles)
+        elif np.prod(np.asarray(counts, dtype=np.float64)) > max(
+            1, n_rows / (_POINTS_PER_COEFFICIENT * _MIN_FEATURES)
+        ):
+            raise ValueError(
+                f"tile_size={self.tile_size!r} cuts the data's box into "
+                f"{' x '.join(map(str, counts))} tiles for {n_rows} rows: fewer "
+                f"than {_POINTS_PER_COEFFICIENT * _MIN_FEATURES} points a tile, "
+                "too few for a model of each. Use a larger tile_size, or 'auto'."
+            )
         return Tiling.over(box, counts, self.overlap)
 
     def _tiles_of(self, data, tiling, seed, sample_size):
@@ -460,6 +470,7 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
         flat = {index: k for k, index in enumerate(tiling.indices())}
         tile_seeds = {tile.index: int(seeds[flat[tile.index]]) for tile in tiles}
         weight_scale = self._shared_scale(estimator, data, tiles, tile_seeds)
+        report_step(f"fitting {len(tiles)} tiles")
         fitted = self._in_parallel(
             self._fit_tile,
             [

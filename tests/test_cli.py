@@ -103,7 +103,7 @@ def test_fit_prints_a_summary_and_saves_a_compact_model(tmp_path, capsys):
     status, out, err = _run(capsys, "fit", points, "-o", tmp_path / "m.skops", *FAST)
     assert status == 0
     assert all(line.startswith("rmr fit: [") for line in err.splitlines()), err
-    for word in ("points:", "2000", "fit time:", "alpha_:", "weight_scale_:", "KiB"):
+    for word in ("points:", "2000", "fit time:", "alpha=", "weight_scale=", "KiB"):
         assert word in out
     assert "compact (--keep-stats" in out
     model = load_model(tmp_path / "m.skops")
@@ -860,3 +860,55 @@ def test_a_skops_model_without_skops_is_refused_before_the_fit(
         capsys, ["fit", points, "-o", tmp_path / "m.skops"], "rmr_sklearn[cli]", ".pkl"
     )
     assert not fitted
+
+
+# -- tiled models -----------------------------------------------------------------
+
+
+def test_fit_tiled_info_and_grid_with_std(tmp_path, capsys):
+    points = _write_xyz(tmp_path / "cloud.xyz", n=4000)
+    model_path = tmp_path / "tiled.skops"
+    status, out, _ = _run(
+        capsys,
+        "fit",
+        points,
+        "-o",
+        model_path,
+        "--tiled",
+        "--tile-size",
+        "500",
+        "--n-components",
+        100,
+        "--keep-stats",
+        "-q",
+    )
+    assert status == 0
+    model = load_model(model_path)
+    assert type(model).__name__ == "TiledRMR" and model.n_tiles_ > 1
+    status, out, _ = _run(capsys, "info", model_path)
+    assert status == 0 and "TiledRMR" in out and "tiles of" in out
+    assert f"{model.n_coefficients_} coefficients" in out
+    status, out, _ = _run(
+        capsys,
+        "grid",
+        model_path,
+        "--spacing",
+        50,
+        "--std",
+        "-o",
+        tmp_path / "g.npy",
+    )
+    assert status == 0, out
+    grid, std = np.load(tmp_path / "g.npy"), np.load(tmp_path / "g_std.npy")
+    assert grid.shape == std.shape and np.nanmin(std) > 0
+
+
+def test_demo_fits_a_tiled_model_and_prints_linear_griddata(tmp_path, capsys):
+    path = _write_xyz(tmp_path / "cloud.xyz", n=3000)
+    results = demo(["demo", "--data", str(path), "--tile-size", "500"])
+    out = capsys.readouterr().out
+    assert "TiledRMR" in out and "linear griddata" in out
+    assert np.isfinite(results["linear_rmse"]) and results["r2"] > 0.99
+    single = demo(["demo", "--data", str(path), "--global", "--n-components", "300"])
+    assert "RMRegressor(n_components=300" in capsys.readouterr().out
+    assert single["r2"] > 0.99

@@ -23,12 +23,18 @@ def test_a_default_fit_reports_each_step_in_order():
     with progress(lines.append, prefix="test: "):
         RMRegressor(n_components=20, random_state=0).fit(X, y)
     assert all(line.startswith("test: [") for line in lines)
+    # On 200 rows the scale search scores the fit's own problem, and chooses
+    # its penalty too.
     assert _steps(lines) == [
         "choosing the weight scale",
         "summing the statistics of 200 rows",
-        "choosing the penalty and solving",
+        "solving",
         "done",
     ]
+    lines = []
+    with progress(lines.append):
+        RMRegressor(n_components=20, weight_scale=2.0, random_state=0).fit(X, y)
+    assert _steps(lines)[-2:] == ["choosing the penalty and solving", "done"]
 
 
 def test_nothing_is_reported_outside_the_context(capsys):

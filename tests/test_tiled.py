@@ -119,3 +119,9 @@ def test_a_non_rmr_estimator_is_refused():
     X = np.random.RandomState(0).uniform(size=(50, 2))
     with pytest.raises(TypeError, match="RMRegressor"):
         TiledRMR(Ridge()).fit(X, X[:, 0])
+
+
+def test_a_tile_size_too_small_for_the_data_is_refused(survey):
+    X, y = survey
+    with pytest.raises(ValueError, match="larger tile_size"):
+        TiledRMR(tile_size=0.01).fit(X, y)

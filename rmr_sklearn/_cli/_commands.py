@@ -18,6 +18,7 @@ from rmr_sklearn._cli._steps import (
     hole_filler,
     is_compact,
     load,
+    model_summary,
     point_spacing,
     read,
     regressor,
@@ -84,13 +85,15 @@ def _fit(args):
     ]
     if args.fill_holes:
         rows.append(("chosen", _readable_params(model.best_params_)))
+        rows += [
+            ("alpha_", _readable(model.alpha_)),
+            ("weight_scale_", _readable(model.weight_scale_)),
+        ]
     else:
-        rows.append(("n_components", str(args.n_components)))
-    rows += [
-        ("alpha_", _readable(model.alpha_)),
-        ("weight_scale_", _readable(model.weight_scale_)),
-        ("model", f"{args.output}: {size(os.path.getsize(args.output))}, {kept}"),
-    ]
+        rows.append(("model", model_summary(model)))
+    rows.append(
+        ("file", f"{args.output}: {size(os.path.getsize(args.output))}, {kept}")
+    )
     print_table(rows)
 
 
@@ -151,6 +154,8 @@ def _write_table(path, table, names):
 
 def _info(args):
     model = load(args.model, allow_pickle=args.allow_pickle)
+    if hasattr(model, "tiling_"):
+        return _tiled_info(args, model)
     name = type(model).__name__
     mapping = model.mapping_
     source = getattr(model, "point_cloud_", None) or {}
@@ -188,6 +193,51 @@ def _info(args):
             ("training points", training),
             ("crs", short_crs(source.get("crs")) or "unknown"),
             ("statistics", kept),
+        ]
+    )
+
+
+def _tiled_info(args, model):
+    """``rmr info`` of a TiledRMR: its tiling and its tiles' models."""
+    fmt = "skops" if Path(args.model).suffix.lower() == ".skops" else "pickle"
+    source = getattr(model, "point_cloud_", None) or {}
+    box = np.asarray(model.domain_)
+    models = [tile for tile in model.tiles_ if tile is not None]
+    sizes = sorted({tile.mapping_.weights_.shape[0] for tile in models})
+    scales = sorted({round(tile.weight_scale_, 4) for tile in models})
+    alphas = [tile.alpha_ for tile in models]
+    tiling = model.tiling_
+    print_table(
+        [
+            ("model", "TiledRMR"),
+            ("file", f"{args.model} ({fmt}, {size(os.path.getsize(args.model))})"),
+            (
+                "tiling",
+                f"{' x '.join(str(n) for n in tiling.shape)} tiles of "
+                + " x ".join(f"{edges[1] - edges[0]:.6g}" for edges in tiling.edges)
+                + f", overlap {model.overlap:g}",
+            ),
+            (
+                "tiles",
+                f"{model.n_tiles_} with a model of their own"
+                + ("" if model.coarse_ is None else ", the others the coarse model"),
+            ),
+            (
+                "n_components",
+                f"{', '.join(map(str, sizes))} per tile, {model.n_coefficients_} "
+                "coefficients in all",
+            ),
+            ("weight_scale_", ", ".join(f"{scale:.4g}" for scale in scales)),
+            ("alpha_", f"{min(alphas):.4g} to {max(alphas):.4g} (per tile)"),
+            (
+                "domain_",
+                ", ".join(
+                    f"{'xy'[i] if len(box) == 2 else f'x{i}'} {low:.10g} to {high:.10g}"
+                    for i, (low, high) in enumerate(box)
+                ),
+            ),
+            ("training points", str(source.get("n_points", "unknown"))),
+            ("crs", short_crs(source.get("crs")) or "unknown"),
         ]
     )
 

@@ -11,7 +11,8 @@ from rmr_sklearn._cli._parser import parser
 
 
 def demo(argv=None, *, args=None):
-    """Run the demo: fit RMRegressor on a random share of a DEM's cells.
+    """Run the demo: fit a tiled model (or with ``--global`` one RMRegressor)
+    on a random share of a DEM's cells, and compare it with linear griddata.
 
     Parameters
     ----------
@@ -23,15 +24,16 @@ def demo(argv=None, *, args=None):
     Returns
     -------
     results : dict
-        ``rmse``, ``r2``, ``fit_seconds``, ``model_bytes`` (the compact model,
-        pickled) and ``cloud_bytes`` (the points as float64).
+        ``rmse``, ``r2``, ``linear_rmse`` (linear griddata's), ``fit_seconds``,
+        ``model_bytes`` (the compact model, pickled) and ``cloud_bytes`` (the
+        points as float64).
     """
     import numpy as np
     from sklearn.metrics import mean_squared_error, r2_score
     from sklearn.model_selection import train_test_split
 
     from rmr_sklearn._cli._output import print_table, progress
-    from rmr_sklearn._cli._steps import read, regressor
+    from rmr_sklearn._cli._steps import model_summary, read, regressor
 
     if args is None:
         argv = list(argv or [])
@@ -58,6 +60,7 @@ def demo(argv=None, *, args=None):
     y_pred = model.predict(X_test)
     results = {
         "rmse": float(np.sqrt(mean_squared_error(y_test, y_pred))),
+        "linear_rmse": _linear_rmse(X_train, y_train, X_test, y_test),
         "r2": float(r2_score(y_test, y_pred)),
         "fit_seconds": fit_seconds,
         "model_bytes": len(pickle.dumps(model.compact())),
@@ -67,13 +70,14 @@ def demo(argv=None, *, args=None):
         [
             ("data", f"{source}: {len(y)} points"),
             ("train/test", f"{len(y_train)} / {len(y_test)} points"),
-            (
-                "model",
-                f"RMRegressor(n_components={args.n_components}, "
-                f"weight_scale={model.weight_scale_:.4g}, alpha={model.alpha_:.4g})",
-            ),
+            ("model", model_summary(model)),
             ("fit time", f"{fit_seconds:.2f} s"),
             ("test RMSE", f"{results['rmse']:.4g} (same units as z)"),
+            (
+                "linear griddata",
+                f"test RMSE {results['linear_rmse']:.4g} on the same split, "
+                "keeping all the training points (nearest outside their hull)",
+            ),
             ("test R^2", f"{results['r2']:.4f}"),
             (
                 "model size",
@@ -84,3 +88,18 @@ def demo(argv=None, *, args=None):
         ]
     )
     return results
+
+
+def _linear_rmse(X_train, y_train, X_test, y_test):
+    """Test RMSE of linear griddata (2-d points; nearest outside the hull),
+    the gridding a tiled model replaces; NaN for other dimensions."""
+    import numpy as np
+
+    if X_train.shape[1] != 2:
+        return float("nan")
+    from scipy.interpolate import griddata
+
+    predicted = griddata(X_train, y_train, X_test, method="linear")
+    outside = np.isnan(predicted)
+    predicted[outside] = griddata(X_train, y_train, X_test[outside], method="nearest")
+    return float(np.sqrt(np.mean((predicted - y_test) ** 2)))

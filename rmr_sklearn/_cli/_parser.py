@@ -186,15 +186,43 @@ def _threads(sub):
     )
 
 
-def _model_options(sub):
+def _model_options(sub, *, tiled_default=False):
+    from rmr_sklearn._tiled import TILE_COMPONENTS
+
     defaults = _defaults()
     sub.add_argument(
         "--n-components",
         metavar="M",
         type=int,
-        default=defaults["n_components"],
-        help="mapping dimension M (the model holds about M numbers, its "
-        "statistics M**2)",
+        default=None,
+        help=f"mapping dimension M (the model holds about M numbers, its "
+        f"statistics M**2; default {defaults['n_components']}, or "
+        f"{TILE_COMPONENTS} per tile)",
+    )
+    tiles = sub.add_mutually_exclusive_group()
+    tiles.add_argument(
+        "--tiled",
+        dest="tiled",
+        action="store_true",
+        default=tiled_default,
+        help="fit a TiledRMR: overlapping tiles of M features each, blended "
+        "without seams, as many as one coefficient per three points needs "
+        "(the model for dense surveys)" + (" (the default)" if tiled_default else ""),
+    )
+    tiles.add_argument(
+        "--global",
+        dest="tiled",
+        action="store_false",
+        help="fit one RMRegressor over the whole domain"
+        + ("" if tiled_default else " (the default)"),
+    )
+    sub.add_argument(
+        "--tile-size",
+        metavar="S",
+        type=_positive_or_auto,
+        default="auto",
+        help="with --tiled: the side of the tiles in the coordinates' units "
+        "('auto': one coefficient per three points)",
     )
     sub.add_argument(
         "--weight-scale",
@@ -409,7 +437,7 @@ def _demo_options(demo):
         help="a point file to use (default: the jacksboro DEM)",
     )
     _reading(demo)
-    _model_options(demo)
+    _model_options(demo, tiled_default=True)
     demo.add_argument(
         "--test-size",
         metavar="FRACTION",

@@ -5,11 +5,17 @@ import os
 from pathlib import Path
 
 import numpy as np
+from sklearn.exceptions import NotFittedError
+from sklearn.utils.validation import check_is_fitted
 
 from rmr_sklearn._base import RMRBase
 from rmr_sklearn._cli._errors import UsageError
+from rmr_sklearn._mapping import MAPPING_DEFAULTS
 from rmr_sklearn._regressor import RMRegressor
+from rmr_sklearn._tiled import TILE_COMPONENTS
 from rmr_sklearn.io import load_model, read_points
+
+_GLOBAL_COMPONENTS = MAPPING_DEFAULTS["n_components"]
 
 MODEL_SUFFIXES = (".skops", ".pkl", ".pickle")
 _PICKLE_SUFFIXES = (".pkl", ".pickle")
@@ -17,15 +23,45 @@ _TEXT_POINT_SUFFIXES = (".xyz", ".txt", ".csv")
 
 
 def regressor(args, **params):
-    """The RMRegressor of a command's model options (``--n-components``,
-    ``--weight-scale``, ``--alpha``), its threads and seed, and ``params``."""
-    return RMRegressor(
-        n_components=args.n_components,
+    """The model of a command's model options: an RMRegressor of
+    ``--n-components``, ``--weight-scale`` and ``--alpha`` (its threads, seed
+    and ``params``), or with ``--tiled`` a TiledRMR of such models, Halton
+    draws and 500 features each by default."""
+    if not getattr(args, "tiled", False):
+        return RMRegressor(
+            n_components=args.n_components or _GLOBAL_COMPONENTS,
+            weight_scale=args.weight_scale,
+            alpha=args.alpha,
+            n_jobs=args.n_jobs,
+            random_state=args.seed,
+            **params,
+        )
+    from rmr_sklearn._tiled import TiledRMR
+
+    tile = RMRegressor(
+        n_components=args.n_components or TILE_COMPONENTS,
         weight_scale=args.weight_scale,
         alpha=args.alpha,
-        n_jobs=args.n_jobs,
-        random_state=args.seed,
-        **params,
+        **{"sampling": "halton", **params},
+    )
+    return TiledRMR(
+        tile, tile_size=args.tile_size, n_jobs=args.n_jobs, random_state=args.seed
+    )
+
+
+def model_summary(model):
+    """One line naming a fitted model and what it chose."""
+    if hasattr(model, "tiling_"):
+        shape = " x ".join(str(n) for n in model.tiling_.shape)
+        scales = {round(tile.weight_scale_, 4) for tile in model.tiles_ if tile}
+        return (
+            f"TiledRMR: {shape} tiles, {model.n_tiles_} with a model of their own, "
+            f"{model.n_coefficients_} coefficients, weight_scale "
+            f"{', '.join(f'{s:.4g}' for s in sorted(scales))}"
+        )
+    return (
+        f"RMRegressor(n_components={model.mapping_.weights_.shape[0]}, "
+        f"weight_scale={model.weight_scale_:.4g}, alpha={model.alpha_:.4g})"
     )
 
 
@@ -40,9 +76,10 @@ def hole_filler(args, points):
     block = args.block_size
     if block is None:
         block = float(np.ptp(points.X, axis=0).max()) / 8
-    coarse = max(1, args.n_components // 4)
+    n_components = args.n_components or _GLOBAL_COMPONENTS
+    coarse = max(1, n_components // 4)
     return RMRegressorCV(
-        n_components=[(coarse, args.n_components - coarse)],
+        n_components=[(coarse, n_components - coarse)],
         weight_distribution="normal",
         cv=BlockKFold(spacing=block, test_blocks="interior", random_state=args.seed),
         algorithm=args.algorithm,
@@ -128,16 +165,20 @@ def load(path, *, allow_pickle):
     if not isinstance(model, RMRBase):
         raise UsageError(
             f"{path} holds a {type(model).__name__}, not an rmr_sklearn model "
-            "(RMRegressor, RMRegressorCV or BaggedRMR)."
+            "(RMRegressor, RMRegressorCV, BaggedRMR or TiledRMR)."
         )
-    if not hasattr(model, "coef_"):
-        raise UsageError(f"{path} holds an unfitted {type(model).__name__}.")
+    try:
+        check_is_fitted(model)
+    except NotFittedError:
+        raise UsageError(f"{path} holds an unfitted {type(model).__name__}.") from None
     return model
 
 
 def is_compact(model):
     """Whether ``model`` is a closed-form model whose statistics compact()
-    dropped."""
+    dropped (for a tiled model: a tile's)."""
+    if hasattr(model, "tiles_"):
+        return any(is_compact(tile) for tile in model.tiles_ if tile is not None)
     if getattr(model, "solver", None) == "sgd":
         return False
     return not hasattr(model, "stats_")  # a property that raises when dropped

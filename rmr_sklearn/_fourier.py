@@ -20,6 +20,7 @@ finufft is an optional dependency, imported where it is needed. Its accuracy
 by a fraction of ``eps · Σ w``, the size of the Gram's diagonal.
 """
 
+import functools
 import math
 
 import numpy as np
@@ -490,7 +491,7 @@ def fourier_stats(
     """
     finufft = import_finufft()
     check_applies(feature_map)
-    activation, weights = feature_map.activation, feature_map.weights
+    weights = feature_map.weights
     n_samples, n_components, n_targets = X.shape[0], weights.shape[0], Y.shape[1]
     if labels is None:
         n_groups = 1
@@ -505,21 +506,39 @@ def fourier_stats(
     # Every sum is over the rows, a chunk of them at a time: memory does not
     # grow with n (per row, only the inputs are held).
     row_chunks = _row_chunks(n_samples, n_components)
-    y_offset = stats[0].y_offset
-
-    def group_weights(chunk, group):
-        """The weights of the chunk's rows in ``group`` (0 for the others)."""
-        if sample_weight is None:
-            w = np.ones(chunk.stop - chunk.start)
-        else:
-            w = sample_weight[chunk]
-        return w if labels is None else np.where(labels[chunk] == group, w, 0.0)
+    group_weights = functools.partial(_group_weights, sample_weight, labels)
 
     def chunks():
         """``(chunk, standardised columns)``, one chunk at a time."""
         for chunk in row_chunks:
             yield chunk, standardised_columns(feature_map, X[chunk])
 
+    _add_target_sums(stats, row_chunks, Y, labels, group_weights)
+    phases = phases_of(feature_map)
+    _add_gram(
+        finufft, feature_map, chunks, group_weights, stats, phases, eps, n_threads
+    )
+    for group_stats in stats:
+        _subtract_offset(group_stats)
+    _add_cross(
+        finufft, feature_map, chunks(), Y, group_weights, stats, phases, eps, n_threads
+    )
+    return stats
+
+
+def _group_weights(sample_weight, labels, chunk, group):
+    """The weights of the chunk's rows in ``group`` (0 for the others)."""
+    if sample_weight is None:
+        w = np.ones(chunk.stop - chunk.start)
+    else:
+        w = sample_weight[chunk]
+    return w if labels is None else np.where(labels[chunk] == group, w, 0.0)
+
+
+def _add_target_sums(stats, row_chunks, Y, labels, group_weights):
+    """Each group's row count, weight, and sums of targets and their squares,
+    summed directly, chunk by chunk."""
+    y_offset = stats[0].y_offset
     for chunk in row_chunks:
         Yc = Y[chunk] - y_offset
         for group, group_stats in enumerate(stats):
@@ -533,12 +552,15 @@ def fourier_stats(
             group_stats.sum_y += w @ Yc
             group_stats.yy += w @ (Yc * Yc)
 
-    phases = phases_of(feature_map)
-    _add_gram(
-        finufft, feature_map, chunks, group_weights, stats, phases, eps, n_threads
-    )
-    for group_stats in stats:
-        _subtract_offset(group_stats)
+
+def _add_cross(
+    finufft, feature_map, chunks, Y, group_weights, stats, phases, eps, n_threads
+):
+    """Each group's cross terms ``Σ w s (y - y_offset)``, by one transform to
+    the M frequencies with one strength vector per group and target, less
+    the features' offset."""
+    n_targets = Y.shape[1]
+    y_offset, s_offset = stats[0].y_offset, stats[0].s_offset
 
     def weighted_targets(chunk, start, stop):
         strengths = np.zeros((stop - start, chunk.stop - chunk.start), np.complex128)
@@ -549,24 +571,25 @@ def fourier_stats(
             )
         return strengths
 
-    columns = [np.ascontiguousarray(column) for column in weights.T]
+    columns = [np.ascontiguousarray(column) for column in feature_map.weights.T]
     turned = _to_half_space(columns)
     for _, first, F in _executes(
         finufft,
-        chunks(),
+        chunks,
         columns,
         weighted_targets,
-        n_groups * n_targets,
+        len(stats) * n_targets,
         eps,
         n_threads,
     ):
         for k, row in enumerate(F, start=first):
             _from_half_space(row, turned)
             group_stats = stats[k // n_targets]
-            group_stats.cross[:, k % n_targets] += real_part(row * phases, activation)
+            group_stats.cross[:, k % n_targets] += real_part(
+                row * phases, feature_map.activation
+            )
     for group_stats in stats:
         group_stats.cross -= np.outer(s_offset, group_stats.sum_y)
-    return stats
 
 
 def _add_gram(

@@ -198,6 +198,47 @@ def solve_ridge(
     return coef, intercept_of(coef)
 
 
+def _nested_cholesky_solves(gram, cross, alpha, ms):
+    """``{m: coef}`` of the systems of the leading ``m`` features of ``gram``
+    with penalty ``alpha``, for every m of ``ms`` (ascending), from one
+    Cholesky factor of the largest (a leading block of a factor is the
+    factor of the leading block); None for an m whose system is singular or
+    not positive definite."""
+    coefs = {}
+    remaining = list(ms)
+    while remaining:
+        size = remaining[-1]
+        system = gram[:size, :size].copy()
+        system.flat[:: size + 1] += alpha
+        # Upper factor U (system = UᵀU) of the symmetric system, passed in
+        # Fortran order without a copy. info > 0 is the order of the first
+        # leading minor that is not positive definite.
+        factor, info = linalg.lapack.dpotrf(system.T, lower=0, clean=1, overwrite_a=1)
+        if info > 0:
+            # Leading minors of order >= info are not positive definite;
+            # refactor the largest smaller block for the other m.
+            failed = [m for m in remaining if m >= info]
+            coefs.update(dict.fromkeys(failed))
+            remaining = [m for m in remaining if m < info]
+            continue
+        # Forward substitution is nested too: z[:m] solves U[:m,:m]ᵀ z = c[:m].
+        z = linalg.solve_triangular(
+            factor, cross[:size], trans="T", lower=False, check_finite=False
+        )
+        pivots = np.diag(factor) ** 2
+        for m in remaining:
+            # The test of _cholesky_solve, on the m-feature factor.
+            leading = pivots[:m]
+            if leading.min() <= _null_space_cutoff(np.sort(leading)):
+                coefs[m] = None
+                continue
+            coefs[m] = linalg.solve_triangular(
+                factor[:m, :m], z[:m], lower=False, check_finite=False
+            )
+        remaining = []
+    return coefs
+
+
 def ridge_path(
     stats,
     alphas,
@@ -257,40 +298,7 @@ def ridge_path(
     warn = singular is None
     singular = [] if warn else singular
     for alpha in alphas:
-        coefs = {}
-        remaining = list(ms)
-        while remaining:
-            size = remaining[-1]
-            system = gram[:size, :size].copy()
-            system.flat[:: size + 1] += alpha
-            # Upper factor U (system = UᵀU) of the symmetric system, passed in
-            # Fortran order without a copy. info > 0 is the order of the first
-            # leading minor that is not positive definite.
-            factor, info = linalg.lapack.dpotrf(
-                system.T, lower=0, clean=1, overwrite_a=1
-            )
-            if info > 0:
-                # Leading minors of order >= info are not positive definite;
-                # refactor the largest smaller block for the other m.
-                failed = [m for m in remaining if m >= info]
-                coefs.update(dict.fromkeys(failed))
-                remaining = [m for m in remaining if m < info]
-                continue
-            # Forward substitution is nested too: z[:m] solves U[:m,:m]ᵀ z = c[:m].
-            z = linalg.solve_triangular(
-                factor, cross[:size], trans="T", lower=False, check_finite=False
-            )
-            pivots = np.diag(factor) ** 2
-            for m in remaining:
-                # The test of _cholesky_solve, on the m-feature factor.
-                leading = pivots[:m]
-                if leading.min() <= _null_space_cutoff(np.sort(leading)):
-                    coefs[m] = None
-                    continue
-                coefs[m] = linalg.solve_triangular(
-                    factor[:m, :m], z[:m], lower=False, check_finite=False
-                )
-            remaining = []
+        coefs = _nested_cholesky_solves(gram, cross, alpha, ms)
         for m in ms:
             coef = coefs[m]
             if coef is None:

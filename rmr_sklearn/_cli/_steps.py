@@ -29,7 +29,7 @@ def regressor(args, **params):
     draws and 500 features each by default."""
     if not getattr(args, "tiled", False):
         return RMRegressor(
-            n_components=args.n_components or _GLOBAL_COMPONENTS,
+            n_components=_n_components(args, _GLOBAL_COMPONENTS),
             weight_scale=args.weight_scale,
             alpha=args.alpha,
             n_jobs=args.n_jobs,
@@ -39,7 +39,7 @@ def regressor(args, **params):
     from rmr_sklearn._tiled import TiledRMR
 
     tile = RMRegressor(
-        n_components=args.n_components or TILE_COMPONENTS,
+        n_components=_n_components(args, TILE_COMPONENTS),
         weight_scale=args.weight_scale,
         alpha=args.alpha,
         **{"sampling": "halton", **params},
@@ -47,6 +47,11 @@ def regressor(args, **params):
     return TiledRMR(
         tile, tile_size=args.tile_size, n_jobs=args.n_jobs, random_state=args.seed
     )
+
+
+def _n_components(args, default):
+    """``--n-components``, or ``default`` when it is not given."""
+    return default if args.n_components is None else args.n_components
 
 
 def model_summary(model):
@@ -76,7 +81,7 @@ def hole_filler(args, points):
     block = args.block_size
     if block is None:
         block = float(np.ptp(points.X, axis=0).max()) / 8
-    n_components = args.n_components or _GLOBAL_COMPONENTS
+    n_components = _n_components(args, _GLOBAL_COMPONENTS)
     coarse = max(1, n_components // 4)
     return RMRegressorCV(
         n_components=[(coarse, n_components - coarse)],

@@ -1,0 +1,115 @@
+"""The automatic weight scale and penalty on pieces of a terrain, and their
+cost on small data.
+
+Windows: the jacksboro DEM with the demo's split (70/30, ``random_state=0``)
+is cut by a k x k grid, each window widened by 25% of its side on every side;
+on each, ``RMRegressor(n_components=1000)`` with its "auto" choices is
+scored on the window's test points against the same model at a few fixed
+weight scales (about 0.35, 0.5, 0.7 and 1.0 sqrt(M)). The target: on every
+window, auto's RMSE within 1.5 times the best fixed scale's.
+
+Cost: on a 2-d sine of 100, 600 and 2,000 rows (M = 2000), the default fit's
+time over that of a fit with the hyperparameters it chose, in the same run
+(target <= 2.5).
+
+    python benchmarks/bench_windows.py [--k 3 4 5 6] [--widen 0.25]
+"""
+
+import argparse
+import time
+import warnings
+
+import numpy as np
+from sklearn.model_selection import train_test_split
+
+from rmr_sklearn import RMRegressor
+from rmr_sklearn.datasets import load_jacksboro_dem
+
+FIXED_SCALES = (11.0, 15.6, 22.1, 31.3)
+
+
+def rmse(model, X, y):
+    return float(np.sqrt(np.mean((model.predict(X) - y) ** 2)))
+
+
+def windows(X_train, y_train, X_test, y_test, k, widen):
+    """``(i, j, training rows, test rows)`` of each window of a k x k grid."""
+    low, high = np.vstack([X_train, X_test]).min(0), np.vstack([X_train, X_test]).max(0)
+    side = (high - low) / k
+    for i in range(k):
+        for j in range(k):
+            start = low + side * np.array([i, j]) - widen * side
+            stop = low + side * np.array([i + 1, j + 1]) + widen * side
+            train = np.all((X_train >= start) & (X_train <= stop), axis=1)
+            test = np.all((X_test >= start) & (X_test <= stop), axis=1)
+            yield i, j, (X_train[train], y_train[train]), (X_test[test], y_test[test])
+
+
+def window_table(ks, widen):
+    dem = load_jacksboro_dem()
+    split = train_test_split(dem.data, dem.target, test_size=0.3, random_state=0)
+    X_train, X_test, y_train, y_test = split
+    print(
+        f"{'k':>2s} {'window':>7s} {'rows':>6s} {'auto scale':>10s} {'alpha':>9s} "
+        f"{'auto m':>7s} {'best fixed m':>12s} {'ratio':>6s}"
+    )
+    worst = 0.0
+    for k in ks:
+        for i, j, (X, y), (Xt, yt) in windows(
+            X_train, y_train, X_test, y_test, k, widen
+        ):
+            auto = RMRegressor(n_components=1000, random_state=0).fit(X, y)
+            fixed = min(
+                rmse(
+                    RMRegressor(n_components=1000, weight_scale=s, random_state=0).fit(
+                        X, y
+                    ),
+                    Xt,
+                    yt,
+                )
+                for s in FIXED_SCALES
+            )
+            error = rmse(auto, Xt, yt)
+            worst = max(worst, error / fixed)
+            print(
+                f"{k:2d} {f'({i},{j})':>7s} {len(y):6d} {auto.weight_scale_:10.3g} "
+                f"{auto.alpha_:9.3g} {error:7.2f} {fixed:12.2f} {error / fixed:6.2f}",
+                flush=True,
+            )
+    print(f"worst ratio auto / best fixed: {worst:.2f} (target <= 1.5)")
+
+
+def cost_table():
+    print(f"{'rows':>6s} {'default s':>10s} {'fixed s':>8s} {'ratio':>6s}")
+    for n in (100, 600, 2000):
+        rng = np.random.RandomState(0)
+        X = rng.uniform(-3, 3, size=(n, 2))
+        y = np.sin(X[:, 0]) * np.cos(X[:, 1]) + 0.1 * rng.normal(size=n)
+        start = time.perf_counter()
+        auto = RMRegressor(random_state=0).fit(X, y)
+        auto_seconds = time.perf_counter() - start
+        fixed = RMRegressor(
+            random_state=0, weight_scale=auto.weight_scale_, alpha=auto.alpha_
+        )
+        start = time.perf_counter()
+        fixed.fit(X, y)
+        fixed_seconds = time.perf_counter() - start
+        print(
+            f"{n:6d} {auto_seconds:10.2f} {fixed_seconds:8.2f} "
+            f"{auto_seconds / fixed_seconds:6.2f} (target <= 2.5)",
+            flush=True,
+        )
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--k", type=int, nargs="+", default=[3, 4, 5, 6])
+    parser.add_argument("--widen", type=float, default=0.25)
+    args = parser.parse_args()
+    warnings.simplefilter("ignore")
+    cost_table()
+    window_table(args.k, args.widen)
+
+
+if __name__ == "__main__":
+    main()

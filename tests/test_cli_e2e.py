@@ -210,7 +210,8 @@ def test_a_wkt_crs_is_shown_as_its_epsg_code(tmp_path):
     (tmp_path / "survey.prj").write_text(wkt)
     fit = _rmr("fit", points, "-o", tmp_path / "m.skops", *FAST)
     assert fit.returncode == 0, fit.stderr
-    assert "crs:           EPSG:32616" in fit.stdout
+    (line,) = [line for line in fit.stdout.splitlines() if line.startswith("crs:")]
+    assert line.split() == ["crs:", "EPSG:32616"]
     info = _rmr("info", tmp_path / "m.skops")
     (line,) = [line for line in info.stdout.splitlines() if line.startswith("crs:")]
     assert line.split() == ["crs:", "EPSG:32616"]

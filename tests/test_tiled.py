@@ -109,7 +109,7 @@ def test_multi_output_weights_and_compact(survey, tiled):
     np.testing.assert_array_equal(restored.predict(X[:10]), tiled.predict(X[:10]))
     before = tiled.predict(X[:10])
     compacted = pickle.loads(pickle.dumps(tiled)).compact()
-    assert all(model._model().stats is None for model in compacted.tiles_)
+    assert not any(hasattr(model, "stats_") for model in compacted.tiles_)
     np.testing.assert_allclose(compacted.predict(X[:10]), before, rtol=1e-12)
 
 

@@ -8,11 +8,13 @@ scored on the window's test points against the same model at a few fixed
 weight scales (about 0.35, 0.5, 0.7 and 1.0 sqrt(M)). The target: on every
 window, auto's RMSE within 1.5 times the best fixed scale's.
 
-Cost: on a 2-d sine of 100, 600 and 2,000 rows (M = 2000), the default fit's
-time over that of a fit with the hyperparameters it chose, in the same run
-(target <= 2.5).
+Cost: on generic data (a 2-d sine of 100, 600 and 2,000 rows with M = 2000;
+friedman1 in 10-d at 1,000-10,000 rows, friedman2 and 3, diabetes, M = 1000),
+the default fit's time over that of a fit with the hyperparameters it chose,
+the median of a few runs in the same process (target <= 2.5), and the
+default's R² on 30% more rows held out.
 
-    python benchmarks/bench_windows.py [--k 3 4 5 6] [--widen 0.25]
+    python benchmarks/bench_windows.py [--k 3 4 5 6] [--widen 0.25] [--cost-only]
 """
 
 import argparse
@@ -20,6 +22,12 @@ import time
 import warnings
 
 import numpy as np
+from sklearn.datasets import (
+    load_diabetes,
+    make_friedman1,
+    make_friedman2,
+    make_friedman3,
+)
 from sklearn.model_selection import train_test_split
 
 from rmr_sklearn import RMRegressor
@@ -79,36 +87,93 @@ def window_table(ks, widen):
     print(f"worst ratio auto / best fixed: {worst:.2f} (target <= 1.5)")
 
 
-def cost_table():
-    print(f"{'rows':>6s} {'default s':>10s} {'fixed s':>8s} {'ratio':>6s}")
-    for n in (100, 600, 2000):
-        rng = np.random.RandomState(0)
-        X = rng.uniform(-3, 3, size=(n, 2))
-        y = np.sin(X[:, 0]) * np.cos(X[:, 1]) + 0.1 * rng.normal(size=n)
-        start = time.perf_counter()
-        auto = RMRegressor(random_state=0).fit(X, y)
-        auto_seconds = time.perf_counter() - start
-        fixed = RMRegressor(
-            random_state=0, weight_scale=auto.weight_scale_, alpha=auto.alpha_
+def _sine(n):
+    rng = np.random.RandomState(0)
+    X = rng.uniform(-3, 3, size=(n, 2))
+    return X, np.sin(X[:, 0]) * np.cos(X[:, 1]) + 0.1 * rng.normal(size=n)
+
+
+def cost_sets():
+    """(name, X, y, n_components): the 2-d sine at 100, 600 and 2,000 rows,
+    friedman1 (10-d) at 1,000, 4,000 and 10,000, friedman2/3 (4-d) and
+    diabetes (10-d, 442 rows), each with 30% more rows held out for R²."""
+    sets = [
+        (f"2-d sine, {n:,} rows", *_sine(n * 10 // 7), 2000) for n in (100, 600, 2000)
+    ]
+    for n in (1000, 4000, 10_000):
+        X, y = make_friedman1(n * 10 // 7, noise=1.0, random_state=0)
+        sets.append((f"friedman1, {n:,} rows", X, y, 1000))
+    sets.append(
+        (
+            "friedman2, 2,000 rows",
+            *make_friedman2(2857, noise=10.0, random_state=0),
+            1000,
         )
+    )
+    sets.append(
+        (
+            "friedman3, 2,000 rows",
+            *make_friedman3(2857, noise=0.1, random_state=0),
+            1000,
+        )
+    )
+    sets.append(("diabetes, 309 rows", *load_diabetes(return_X_y=True), 1000))
+    return sets
+
+
+def _median_seconds(make, X, y, repeats):
+    times = []
+    for _ in range(repeats):
         start = time.perf_counter()
-        fixed.fit(X, y)
-        fixed_seconds = time.perf_counter() - start
+        model = make().fit(X, y)
+        times.append(time.perf_counter() - start)
+    return model, float(np.median(times))
+
+
+def cost_table(repeats):
+    print(
+        f"{'data':24s} {'default s':>10s} {'fixed s':>8s} {'ratio':>6s} "
+        f"{'test R2':>8s} {'scale':>7s} {'alpha':>8s}"
+    )
+    for name, X, y, n_components in cost_sets():
+        X, X_test, y, y_test = train_test_split(X, y, test_size=0.3, random_state=0)
+        auto, auto_seconds = _median_seconds(
+            lambda m=n_components: RMRegressor(n_components=m, random_state=0),
+            X,
+            y,
+            repeats,
+        )
+        _, fixed_seconds = _median_seconds(
+            lambda m=n_components, a=auto: RMRegressor(
+                n_components=m,
+                random_state=0,
+                weight_scale=a.weight_scale_,
+                alpha=a.alpha_,
+            ),
+            X,
+            y,
+            repeats,
+        )
         print(
-            f"{n:6d} {auto_seconds:10.2f} {fixed_seconds:8.2f} "
-            f"{auto_seconds / fixed_seconds:6.2f} (target <= 2.5)",
+            f"{name:24s} {auto_seconds:10.2f} {fixed_seconds:8.2f} "
+            f"{auto_seconds / fixed_seconds:6.2f} {auto.score(X_test, y_test):8.4f} "
+            f"{auto.weight_scale_:7.3g} {auto.alpha_:8.3g}",
             flush=True,
         )
+    print("(ratio: the default fit over a fit with its chosen values; target <= 2.5)")
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--k", type=int, nargs="+", default=[3, 4, 5, 6])
     parser.add_argument("--widen", type=float, default=0.25)
+    parser.add_argument("--repeats", type=int, default=3, help="timings' median of")
+    parser.add_argument("--cost-only", action="store_true")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
-    cost_table()
-    window_table(args.k, args.widen)
+    cost_table(args.repeats)
+    if not args.cost_only:
+        window_table(args.k, args.widen)
 
 
 if __name__ == "__main__":

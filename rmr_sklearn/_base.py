@@ -141,7 +141,8 @@ class TrainingData:
     first fit of a model (``reset=True``), and ``box`` for every numpy batch
     (for a later dask batch, once its values have been checked).
     ``chosen_penalties`` maps a weight scale to the "auto" penalty that the
-    scale search chose for it on these very rows and features.
+    scale search chose for it (on these rows and features, or on a smaller
+    problem of the same kind, scaled to them).
     """
 
     X: object
@@ -390,9 +391,16 @@ class RMRBase:
         report_step("choosing the weight scale")
         best, _ = search_scale(score, plan.start, plan.ceiling)
         scale = best * plan.rescale
-        if plan.is_whole(n_samples, n_components):
-            # The search scored the fit's own problem: its penalty is known.
-            data.chosen_penalties[scale] = penalties[best]
+        # The search's penalty serves the fit: an absolute alpha of summed
+        # statistics does not depend on the rows' number (noise over prior
+        # variance), and grows with the features' (a function's prior is the
+        # sum of M coefficients'). On 15 data sets (2-d sines, a 1-d chirp,
+        # friedman1-3, diabetes, 3-, 5- and 6-d functions, a DEM sample,
+        # planet) test R² moved by -0.0012 to +0.07 against choosing the
+        # penalty again on the fit's own rows, which cost up to 3 fits.
+        data.chosen_penalties[scale] = (
+            penalties[best] * n_components / plan.n_components
+        )
         return scale
 
     @staticmethod

@@ -81,9 +81,13 @@ def test_gcv_refuses_penalties_that_fit_as_many_degrees_of_freedom_as_rows():
 
 
 @pytest.mark.parametrize("fit_intercept", [True, False])
-def test_loo_scores_equal_sklearn_ridge_leaving_each_row_out(features, fit_intercept):
+# 40 rows of 40 features: the dual; 100 rows: the primal.
+@pytest.mark.parametrize("n_rows", [40, 100])
+def test_loo_scores_equal_sklearn_ridge_leaving_each_row_out(
+    features, fit_intercept, n_rows
+):
     X, Y, S, weights, _ = features
-    X, Y, S, weights = X[:40], Y[:40], S[:40], weights[:40]
+    X, Y, S, weights = X[:n_rows], Y[:n_rows], S[:n_rows], weights[:n_rows]
     alphas, scores = loo_scores(
         S, Y, weights, np.array([1e-3, 1e-1, 1.0]), fit_intercept
     )
@@ -91,8 +95,8 @@ def test_loo_scores_equal_sklearn_ridge_leaving_each_row_out(features, fit_inter
     totals = np.sum(weights[:, None] * (Y - y_ref) ** 2, axis=0)
     for alpha, score in zip(alphas, scores, strict=True):
         sse = np.zeros(2)
-        for i in range(40):
-            train = np.arange(40) != i
+        for i in range(n_rows):
+            train = np.arange(n_rows) != i
             ridge = Ridge(alpha=alpha, fit_intercept=fit_intercept).fit(
                 S[train], Y[train], sample_weight=weights[train]
             )

@@ -11,11 +11,12 @@ n_components.
 
 Two criteria score a penalty:
 
-- **exact leave-one-out cross-validation in the dual** (``loo_scores``) for
-  small data, whose features can be materialised: one eigendecomposition of
-  the rows' centred kernel serves every penalty. It is exact where GCV is not
+- **exact leave-one-out cross-validation** (``loo_scores``) for small data,
+  whose features can be materialised: one eigendecomposition of the rows'
+  centred kernel (or of the features' Gram, when there are fewer features
+  than rows) serves every penalty. It is exact where GCV is not
   (on 40 points GCV lost up to 0.08 R² against cross-validation), and it
-  costs one n x n eigendecomposition where 5-fold CV cost five; rows that
+  costs one eigendecomposition where 5-fold CV cost five; rows that
   repeat are merged into one weighted row first, so that a weight counts as
   repeated rows (scikit-learn's convention) and a row's copies leave
   together;
@@ -33,6 +34,7 @@ was 6 to 25 times slower than one thread on this project's 2-core machines
 import numpy as np
 from scipy import linalg
 
+from rmr_sklearn._choosing.costs import EIGH_COST, loo_cost
 from rmr_sklearn._mapping import block_sizes
 from rmr_sklearn._parallel import single_threaded_blas
 from rmr_sklearn._solve import weighted_system
@@ -60,10 +62,8 @@ RELATIVE_ALPHAS = 10.0 ** np.arange(-5.0, 2.001, 0.25)
 CV_MAX_ROWS = 1000
 # Up to this many rows, a random CV_MAX_ROWS of them may choose the penalty.
 SAMPLED_MAX_ROWS = 4000
-# A one-thread eigendecomposition costs about this many multiply-adds of a
-# Gram update per m**3; GCV is used where it costs at most this share of the
+# GCV is used where its eigendecomposition costs at most this share of the
 # pass that summed its statistics.
-_EIGH_COST = 10.0
 _GCV_SHARE = 0.2
 
 
@@ -140,13 +140,17 @@ def distinct_rows(X, Y, sample_weight):
 
 def loo_scores(S, Y, sample_weight, relative_alphas, fit_intercept):
     """Exact leave-one-out cross-validation of ridge penalties on
-    materialised features, in the dual.
+    materialised features.
 
     With ``A = D^½ (S - s̄)`` (D the weights, s̄ their mean of the features)
-    the hat matrix is ``q qᵀ + K (K + alpha)⁻¹`` with ``K = A Aᵀ`` and q the
-    intercept's direction ``D^½ 1 / sqrt(sum w)``, so one eigendecomposition
-    of K gives every penalty's residuals e and leverages h, and the held-out
-    residual of row i is ``e_i / (1 - h_ii)``.
+    the hat matrix is ``q qᵀ + A (AᵀA + alpha)⁻¹ Aᵀ`` with q the intercept's
+    direction ``D^½ 1 / sqrt(sum w)``, so one eigendecomposition gives every
+    penalty's residuals e and leverages h, and the held-out residual of row i
+    is ``e_i / (1 - h_ii)``. The eigendecomposition is of the smaller of
+    ``K = A Aᵀ`` (the dual, rows x rows: ``hat = U diag(λ / (λ + alpha)) Uᵀ``)
+    and ``AᵀA`` (the primal, features x features: ``hat = Z diag(1 / (λ +
+    alpha)) Zᵀ`` with ``Z = A V``, stable where λ is tiny); both give the
+    same scores.
 
     Parameters
     ----------
@@ -177,19 +181,26 @@ def loo_scores(S, Y, sample_weight, relative_alphas, fit_intercept):
         intercept_leverage = sample_weight / total
     else:
         A, residual, intercept_leverage = S * root[:, None], Y * root[:, None], 0.0
+    dual = A.shape[0] <= A.shape[1]
     with single_threaded_blas():
-        eigenvalues, U = linalg.eigh(A @ A.T, check_finite=False, driver="evd")
+        eigenvalues, vectors = linalg.eigh(
+            A @ A.T if dual else A.T @ A, check_finite=False, driver="evd"
+        )
+        basis = vectors if dual else A @ vectors
     eigenvalues = np.clip(eigenvalues, 0.0, None)
     alphas = relative_alphas * max(float(eigenvalues[-1]), np.finfo(np.float64).tiny)
-    projections = U.T @ residual
-    squared = U**2
+    projections = basis.T @ residual
+    squared = basis**2
     totals = np.sum(residual**2, axis=0)
     safe_totals = np.where(totals > 0, totals, 1.0)
     scores = np.empty(len(alphas))
     for i, alpha in enumerate(alphas):
-        fitted_share = eigenvalues / (eigenvalues + alpha)
-        errors = U @ ((1.0 - fitted_share)[:, None] * projections)
-        leverage = intercept_leverage + squared @ fitted_share
+        # The hat matrix is basis diag(share) basisᵀ.
+        share = (
+            eigenvalues / (eigenvalues + alpha) if dual else 1.0 / (eigenvalues + alpha)
+        )
+        errors = residual - basis @ (share[:, None] * projections)
+        leverage = intercept_leverage + squared @ share
         held_out = errors / np.maximum(1.0 - leverage, 1e-12)[:, None]
         scores[i] = np.mean(np.sum(held_out**2, axis=0) / safe_totals)
     return alphas, scores
@@ -243,8 +254,8 @@ def penalty_rows(n_samples, n_components, seed):
     """
     if n_samples <= CV_MAX_ROWS:
         return slice(None)
-    gcv = _EIGH_COST * n_components**3
-    sampled = CV_MAX_ROWS**2 * n_components + _EIGH_COST * CV_MAX_ROWS**3
+    gcv = EIGH_COST * n_components**3
+    sampled = loo_cost(CV_MAX_ROWS, n_components)
     if (
         n_samples > SAMPLED_MAX_ROWS
         or gcv <= sampled

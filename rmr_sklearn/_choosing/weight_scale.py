@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rmr_sklearn._choosing.costs import EIGH_COST, loo_cost
+
 __all__ = [
     "SearchPlan",
     "plan_search",
@@ -31,20 +33,27 @@ __all__ = [
 ]
 
 # Scale search: candidates sqrt(2) apart, and a candidate must lower the score
-# by this much (relative) to count as better, so that flat curves stop early.
+# by this much (relative) to count as better, so that flat curves stop early
+# (0.5%: far below a leave-one-out score's noise, on 500 rows about 6%).
 _SCALE_STEP = np.sqrt(2.0)
 _MAX_STEPS = 24
-_IMPROVEMENT = 1e-3
+_IMPROVEMENT = 5e-3
 
-# The starting point of the scale search, s = c * sqrt(n) * d**-4 capped at
-# cap * M**(1/d), fitted to the best scales of the suite (9 data sets, and
-# planet, the DEM and a synthetic terrain at 5 subsample sizes and 4 values of
-# M: worst loss 0.010 R² at the rule's scale). In d = 2 the best scale grows as
-# sqrt(M), which is the cap. The search moves from there.
+# The starting point of the scale search, s = c * n**(2a / max(d, 2)) * 2 / d,
+# capped at cap * M**(1/d). In d = 2 it is c * n**a, fitted to the best scales
+# of the suite (9 data sets, and planet, the DEM and a synthetic terrain at 5
+# subsample sizes and 4 values of M), where the best scale grows as sqrt(M)
+# (the cap). In other dimensions the detail n rows resolve grows as n**(1/d)
+# and the frequencies' norm as s * sqrt(d): the best leave-one-out scale of 16
+# data sets in d = 3..10 (friedman1-3, sums of sines, an additive function,
+# 300 and 1,000 rows, M = 1000) was within a factor 4 of the uniform rule
+# (median 1.2), where the d**-4 rule before it started 8 to 30 times too low
+# in d >= 8; in d = 1 (4 functions, 100-1,000 rows) sqrt(n) growth fitted,
+# n growth started 10-200 times too high. The search moves from there.
 _SCALE_RULES = {
-    "uniform": (5.66, 0.5, -4.0, 0.7),
-    "normal": (1.19, 2.0 / 3.0, -4.0, 0.5),
-    "student_t": (1.19, 2.0 / 3.0, -4.0, 0.5),
+    "uniform": (0.354, 0.5, 0.7),
+    "normal": (0.0744, 2.0 / 3.0, 0.5),
+    "student_t": (0.0744, 2.0 / 3.0, 0.5),
 }
 
 # The ceiling of uniform weights, c * M**(1/d) on inputs whose standardised
@@ -55,11 +64,10 @@ _UNIFORM_RANGE = 2.0 * np.sqrt(3.0)
 
 def rule_scale(n_samples, n_features, n_components, distribution):
     """A weight scale from the data's size alone (standardised inputs)."""
-    c, a, b, cap = _SCALE_RULES[distribution]
+    c, a, cap = _SCALE_RULES[distribution]
     d = max(1, n_features)
-    return float(
-        min(c * max(n_samples, 1) ** a * d**b, cap * n_components ** (1.0 / d))
-    )
+    growth = max(n_samples, 1) ** (2.0 * a / max(d, 2))
+    return float(min(c * growth * 2.0 / d, cap * n_components ** (1.0 / d)))
 
 
 def scale_ceiling(n_components, distribution, standardised_range):
@@ -128,12 +136,9 @@ def search_scale(score, start, ceiling=None):
     return float(start * _SCALE_STEP**best_k), tried
 
 
-# Rough costs, in units of one multiply-add of a Gram update: a sine, a
-# one-thread eigendecomposition per n**3 (eigh of 1000 x 1000: 0.35 s, where
-# a 1000**3 product took 0.05 s, on this machine's 2 cores) and a Cholesky
-# factorisation per m**3.
+# Rough costs, in units of one multiply-add of a Gram update: a sine and a
+# Cholesky factorisation per m**3 (an eigendecomposition's is EIGH_COST).
 _SINE_COST = 20.0
-_EIGH_COST = 10.0
 _CHOLESKY_COST = 1.0 / 3.0
 # Scales a search typically scores, and the share of the fit it may cost.
 _TYPICAL_CANDIDATES = 5
@@ -147,14 +152,10 @@ def criterion_cost(n_samples, n_components, cv_max_rows, pass_speedup=1.0):
     """The cost of scoring one scale: leave-one-out on materialised features
     (at most ``cv_max_rows`` rows), else a statistics pass and GCV."""
     if n_samples <= cv_max_rows:
-        return (
-            n_samples * n_components * _SINE_COST
-            + n_samples**2 * n_components
-            + _EIGH_COST * n_samples**3
-        )
+        return n_samples * n_components * _SINE_COST + loo_cost(n_samples, n_components)
     return (
         n_samples * n_components * (n_components + _SINE_COST) / pass_speedup
-        + _EIGH_COST * n_components**3
+        + EIGH_COST * n_components**3
     )
 
 

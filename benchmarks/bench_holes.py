@@ -10,6 +10,7 @@ scored by its RMSE in each hole and at the gaps:
   spline on the 50 nearest neighbours), and KNN (4 neighbours, distance
   weights);
 - ``RMRegressor()`` with its defaults (one scale, "auto");
+- ``TiledRMR()`` with its defaults (tiles of RMRegressor, blended);
 - ``RMRegressorCV()``: one scale, searched by random 5-fold CV;
 - ``RMRegressorCV(cv=BlockKFold(...))``: one scale, searched by spatial CV;
 - ``RMRegressorCV(n_components=[(500, 1500)], weight_distribution="normal",
@@ -37,12 +38,15 @@ with holes of 10, 25 and 50 cells; a synthetic terrain (``make_terrain``, 1000 m
 points, noise 1 m) with holes of 80 and 160 m; planet with a hole of a tenth
 of its extent (skipped when the file is absent).
 
-The targets (issue "Filling holes"): the multi-scale model's hole RMSE at or
-below cubic griddata's on every hole, and its gap RMSE within 5% of the best
-single-scale RMR's.
+The targets: the tiled model's hole RMSE at or below cubic griddata's on
+every hole and its gap RMSE at most 1.2 times cubic's (issue "Capacity that
+grows with the survey"); the multi-scale model's hole RMSE at or below cubic
+griddata's on every hole, and its gap RMSE within 5% of the best
+single-scale RMR's (issue "Filling holes").
 
     python benchmarks/bench_holes.py [--planet PATH] [--only window|dem|terrain|planet]
         [--test-blocks interior|all] [--two-scale-weights normal|uniform|student_t]
+        [--skip-searches]
 """
 
 import argparse
@@ -55,7 +59,7 @@ from _common import DEFAULT_PLANET
 from scipy.interpolate import RBFInterpolator, griddata
 from sklearn.neighbors import KNeighborsRegressor
 
-from rmr_sklearn import BlockKFold, RMRegressor, RMRegressorCV
+from rmr_sklearn import BlockKFold, RMRegressor, RMRegressorCV, TiledRMR
 from rmr_sklearn._choosing.scoring import best_candidate
 from rmr_sklearn.datasets import load_jacksboro_dem, load_xyz, make_terrain
 
@@ -118,8 +122,14 @@ def rmr_models(extent, settings):
         random_state=SEED,
         test_blocks=settings.test_blocks,
     )
-    return {
+    models = {
         "RMR default": RMRegressor(random_state=SEED),
+        "TiledRMR default": TiledRMR(random_state=SEED),
+    }
+    if settings.skip_searches:
+        return models
+    return {
+        **models,
         "RMR 1 scale, random CV": RMRegressorCV(random_state=SEED),
         "RMR 1 scale, spatial CV": RMRegressorCV(cv=folds, random_state=SEED),
         "RMR 2 scales, spatial CV": RMRegressorCV(
@@ -223,8 +233,19 @@ def fit_predict(model, X_train, y_train, X, queries):
 
 
 def verdict(rows):
-    multi = rows["RMR 2 scales, spatial CV"]
     cubic = rows["griddata cubic"]
+    tiled = rows["TiledRMR default"]
+    holes_ok = [t <= c for t, c in zip(tiled[1:], cubic[1:], strict=True)]
+    gaps_ok = tiled[0] <= 1.2 * cubic[0]
+    print(
+        f"target (tiled): hole RMSE <= cubic griddata's: {sum(holes_ok)} of "
+        f"{len(holes_ok)} holes ({'PASS' if all(holes_ok) else 'FAIL'}); gap RMSE "
+        f"{tiled[0]:.4g} vs cubic {cubic[0]:.4g}: {tiled[0] / cubic[0]:.2f}x "
+        f"({'PASS' if gaps_ok else 'FAIL'}, <= 1.2x)"
+    )
+    multi = rows.get("RMR 2 scales, spatial CV")
+    if multi is None:
+        return
     single = min(
         scores[0]
         for method, scores in rows.items()
@@ -233,8 +254,8 @@ def verdict(rows):
     holes_ok = [m <= c for m, c in zip(multi[1:], cubic[1:], strict=True)]
     gaps_ok = multi[0] <= 1.05 * single
     print(
-        f"target: hole RMSE <= cubic griddata's: {sum(holes_ok)} of {len(holes_ok)} "
-        f"holes ({'PASS' if all(holes_ok) else 'FAIL'}); gap RMSE "
+        f"target (2 scales): hole RMSE <= cubic griddata's: {sum(holes_ok)} of "
+        f"{len(holes_ok)} holes ({'PASS' if all(holes_ok) else 'FAIL'}); gap RMSE "
         f"{multi[0]:.4g} vs best single-scale {single:.4g}: "
         f"{multi[0] / single - 1:+.1%} ({'PASS' if gaps_ok else 'FAIL'}, within +5%)"
     )
@@ -305,6 +326,11 @@ def main():
         choices=["normal", "uniform", "student_t"],
         default="normal",
         help="weight_distribution of the two-scale search",
+    )
+    parser.add_argument(
+        "--skip-searches",
+        action="store_true",
+        help="only the interpolators, RMRegressor() and TiledRMR()",
     )
     args = parser.parse_args()
     scenarios = {

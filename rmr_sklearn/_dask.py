@@ -28,6 +28,7 @@ __all__ = [
     "dask_coverage",
     "dask_moments",
     "dask_predict",
+    "dask_reduce",
     "dask_stats",
     "is_dask_array",
 ]
@@ -139,11 +140,13 @@ def dask_moments(X, y, sample_weight, validate):
     return DaskMoments(X.shape[0], sum_w, mean, m2 / sum_w, y_mean, box)
 
 
-def _chunk_stats(validate, chunk_stats, X, y, sample_weight, labels):
+def _chunk_stats(validate, chunk_stats, X, y, sample_weight, extra):
+    """``chunk_stats(X, Y, sample_weight, extra)`` of one chunk, validated
+    (``extra``: the chunk's labels, or its first row's position)."""
     X, Y, w = validate(X, y, sample_weight)
     # A dask worker thread is one unit of parallelism: one BLAS thread in it.
     with single_threaded_blas():
-        return chunk_stats(X, Y, w, labels)
+        return chunk_stats(X, Y, w, extra)
 
 
 def _add_parts(left, right):
@@ -187,18 +190,55 @@ def dask_stats(X, y, sample_weight, validate, chunk_stats, labels=None):
         if labels is None
         else _blocks(da.from_array(np.asarray(labels), chunks=(X.chunks[0],)), n_chunks)
     )
+    return _reduce_chunks(
+        X, y, sample_weight, validate, chunk_stats, label_blocks, _add_parts
+    )
+
+
+def dask_reduce(X, y, sample_weight, validate, chunk_function, combine):
+    """``chunk_function`` of every row chunk, combined pairwise on the
+    workers; only the combined result comes to the client.
+
+    Parameters
+    ----------
+    X, y, sample_weight : dask arrays chunked alike along the rows
+    validate : callable
+        ``validate(X, y, sample_weight) -> (X, Y, sample_weight)`` for one
+        chunk: the numpy path's checks and conversions.
+    chunk_function : callable
+        ``chunk_function(X, Y, sample_weight, start)`` for one validated
+        chunk whose first row is row ``start`` of X (picklable, for process
+        workers).
+    combine : callable
+        ``combine(left, right)``: two chunks' results as one, associative.
+
+    Returns
+    -------
+    result : object
+        The combined result of all chunks.
+    """
+    starts = np.concatenate([[0], np.cumsum(X.chunks[0][:-1])]).astype(int)
+    return _reduce_chunks(
+        X, y, sample_weight, validate, chunk_function, starts.tolist(), combine
+    )
+
+
+def _reduce_chunks(X, y, sample_weight, validate, chunk_function, extras, combine):
+    """``chunk_function(X, Y, sample_weight, extra)`` of every validated
+    chunk (``extras`` one per chunk), tree-combined on the workers."""
+    n_chunks = X.numblocks[0]
     parts = [
-        dask.delayed(_chunk_stats)(validate, chunk_stats, x, yc, w, chunk_labels)
-        for x, yc, w, chunk_labels in zip(
+        dask.delayed(_chunk_stats)(validate, chunk_function, x, yc, w, extra)
+        for x, yc, w, extra in zip(
             _blocks(X, n_chunks),
             _blocks(y, n_chunks),
             _blocks(sample_weight, n_chunks),
-            label_blocks,
+            extras,
             strict=True,
         )
     ]
-    (stats,) = dask.compute(_tree_reduce(parts, _add_parts))
-    return stats
+    (result,) = dask.compute(_tree_reduce(parts, combine))
+    return result
 
 
 def _chunk_coverage(X, box):

@@ -10,6 +10,7 @@ weights that sum to one and have continuous first derivatives
 measurement, is in ``docs/tiles.rst`` and ``benchmarks/bench_tiles.py``.
 """
 
+import functools
 import warnings
 from dataclasses import dataclass
 from numbers import Integral, Real
@@ -32,11 +33,17 @@ from rmr_sklearn._compat import (
     fit_context,
     validate_params,
 )
-from rmr_sklearn._domain import Domain, OutsideDomainWarning, bounding_box
+from rmr_sklearn._domain import (
+    Domain,
+    OutsideDomainWarning,
+    bounding_box,
+    merge_boxes,
+)
 from rmr_sklearn._engine import sufficient_stats
 from rmr_sklearn._mapping import (
     MAPPING_DEFAULTS,
     block_sizes,
+    bounds_mean_and_scale,
     feature_map_of,
     fitted_mapping,
     weighted_mean_and_scale,
@@ -76,16 +83,212 @@ _MAX_TILED_COLUMNS = 3
 
 @dataclass
 class _Tile:
-    """A tile of one fit: its support, the rows there (numpy data; None for
-    dask, whose rows are found chunk by chunk), how many rows have weight and
-    their total, and the positions of the sample its choices are made on."""
+    """What a batch brings to a tile: its support, the batch's rows of
+    positive weight there (their positions in the batch, for numpy data;
+    None for dask, whose rows are found chunk by chunk), how many, their
+    total weight and box, and the stream positions of the ``sample_size``
+    of them whose hash of their position is smallest (the sample a tile's
+    choices are made on: the same for numpy and dask data)."""
 
     index: tuple
     support: np.ndarray
     rows: np.ndarray | None
     n_rows: int
     sum_w: float
+    box: np.ndarray
     sample: np.ndarray
+
+
+@dataclass
+class _Rows:
+    """Numpy rows of a tile (of positive weight), with their positions in
+    the stream (increasing)."""
+
+    X: np.ndarray
+    Y: np.ndarray
+    sample_weight: np.ndarray
+    positions: np.ndarray
+
+    @classmethod
+    def none(cls, n_features, n_targets, dtype):
+        return cls(
+            np.empty((0, n_features), dtype),
+            np.empty((0, n_targets)),
+            np.empty(0),
+            np.empty(0, dtype=np.int64),
+        )
+
+    @property
+    def n_rows(self):
+        return self.positions.size
+
+    @property
+    def sum_w(self):
+        return float(self.sample_weight.sum())
+
+    @property
+    def box(self):
+        return bounding_box(self.X)
+
+    def joined(self, other):
+        """These rows, then ``other``'s (later in the stream)."""
+        return _Rows(
+            np.concatenate([self.X, other.X.astype(self.X.dtype, copy=False)]),
+            np.concatenate([self.Y, other.Y]),
+            np.concatenate([self.sample_weight, other.sample_weight]),
+            np.concatenate([self.positions, other.positions]),
+        )
+
+    def at(self, positions):
+        """The rows at stream ``positions`` (some of these rows')."""
+        local = np.searchsorted(self.positions, positions)
+        return _Rows(self.X[local], self.Y[local], self.sample_weight[local], positions)
+
+
+@dataclass
+class _Build:
+    """A tile built (again) from its rows: all its rows so far as one tile
+    (``tile``), those known in numpy (``rows``: all, or for a dask batch of
+    many rows the kept ones and the batch's sample), the rows whose
+    statistics are summed in numpy (``summed``; the rest of the batch's are
+    summed chunk by chunk), its seed, and what the batch alone brings."""
+
+    tile: _Tile
+    rows: _Rows
+    summed: _Rows
+    seed: int
+    batch: _Tile
+    single_target: bool
+
+
+@dataclass
+class _Plan:
+    """A built tile's features, mapping, references, sample and the
+    statistics of its ``summed`` rows (None when there are none)."""
+
+    build: _Build
+    n_components: object
+    mapping: object
+    references: tuple
+    sample: TrainingData
+    stats: object
+
+
+@dataclass
+class _Stream:
+    """What continuing the fit needs beyond the tiles' models: the rows seen
+    (positions of the next batch start there), the seeds of the row hash,
+    of each tile and of the coarse model, the "auto" weight scale once fixed,
+    and each tile's kept rows while it is short of rows for its full
+    features (None once it continues from its statistics)."""
+
+    n_seen: int
+    hash_seed: int
+    seeds: np.ndarray
+    weight_scale: object
+    kept: list
+
+
+def _n_targets(data):
+    """Columns of the targets of validated numpy or dask training data."""
+    if not data.is_dask:
+        return data.Y.shape[1]
+    return 1 if data.Y.ndim == 1 else data.Y.shape[1]
+
+
+def _positive_rows(data):
+    """Rows of positive weight (a cheap reduction for dask data)."""
+    if not data.is_dask:
+        return np.count_nonzero(data.sample_weight)
+    if data.sample_weight is None:
+        return data.n_samples
+    return int((data.sample_weight > 0).sum().compute())
+
+
+def _offsets(stats):
+    return stats.y_offset, stats.s_offset
+
+
+def _tiles_of_rows(tiling, seed, size, X, sample_weight, start):
+    """Each tile that rows X of positive weight touch (the first row at
+    stream position ``start``): ``(rows, n_rows, sum_w, box, sample)`` as
+    :class:`_Tile` has them."""
+    found = {}
+    for index, rows, _ in tiling.tiles_of(X):
+        rows = rows[sample_weight[rows] > 0]
+        if rows.size:
+            found[index] = (
+                rows,
+                rows.size,
+                float(sample_weight[rows].sum()),
+                bounding_box(X[rows]),
+                _bottom_rows(start + rows, seed, size),
+            )
+    return found
+
+
+def _chunk_tiles(found, offset, X, Y, sample_weight, start):
+    """A dask chunk's tiles (their rows' positions stay on the worker)."""
+    return {
+        index: (None, *summary[1:])
+        for index, summary in found(X, sample_weight, offset + start).items()
+    }
+
+
+def _merge_tiles(seed, size, left, right):
+    """Two chunks' tiles as one: counts and weights added, boxes merged,
+    the samples' hash-smallest kept (those of all the rows)."""
+    merged = dict(left)
+    for index, (_, n_rows, sum_w, box, sample) in right.items():
+        if index in merged:
+            _, n_left, w_left, box_left, sample_left = merged[index]
+            positions = np.sort(np.concatenate([sample_left, sample]))
+            merged[index] = (
+                None,
+                n_left + n_rows,
+                w_left + sum_w,
+                merge_boxes(box_left, box),
+                _bottom_rows(positions, seed, size),
+            )
+        else:
+            merged[index] = (None, n_rows, sum_w, box, sample)
+    return merged
+
+
+def _rows_stats(X, Y, sample_weight, request, engine):
+    """The statistics of numpy rows under ``request``, ``(feature_map,
+    y_offset, s_offset)``."""
+    feature_map, y_offset, s_offset = request
+    (stats,) = sufficient_stats(
+        feature_map,
+        X,
+        Y,
+        sample_weight,
+        y_offset=y_offset,
+        s_offset=s_offset,
+        **engine,
+    )
+    return stats
+
+
+def _chunk_tile_stats(tiling, wanted, engine, X, Y, sample_weight, start):
+    """A dask chunk's statistics in each tile of ``wanted`` its rows of
+    positive weight touch."""
+    parts = {}
+    for index, rows, _ in tiling.tiles_of(X):
+        rows = rows[sample_weight[rows] > 0]
+        if index in wanted and rows.size:
+            parts[index] = _rows_stats(
+                X[rows], Y[rows], sample_weight[rows], wanted[index], engine
+            )
+    return parts
+
+
+def _add_tile_stats(left, right):
+    merged = dict(left)
+    for index, stats in right.items():
+        merged[index] = merged[index] + stats if index in merged else stats
+    return merged
 
 
 class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
@@ -262,8 +465,19 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
 
     # -- the tiles ------------------------------------------------------------
 
-    def _tiling_for(self, box, n_rows, coverage, n_components):
-        """The tiles over the training box (see ``tile_size``)."""
+    def _tiling_box(self, estimator, data):
+        """The box the tiles cut: the estimator's ``input_bounds`` when
+        given (known before the data, as a stream needs), else the data's."""
+        if estimator.input_bounds is None:
+            return data.box
+        bounds_mean_and_scale(estimator.input_bounds, self.n_features_in_)
+        return np.asarray(estimator.input_bounds, dtype=np.float64)
+
+    def _tiling_for(self, box, data_box, n_rows, coverage, n_components):
+        """The tiles over ``box`` (see ``tile_size``), for data of box
+        ``data_box`` and ``coverage`` with ``n_rows`` weighted rows; a
+        ``tile_size`` too small for them is refused unless ``n_rows`` is
+        None (a stream's first batch: later ones may fill the tiles)."""
         width = box[:, 1] - box[:, 0]
         n_features = box.shape[0]
         if n_features > _MAX_TILED_COLUMNS:
@@ -275,7 +489,8 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
             n_tiles = max(
                 1.0, min(n_tiles, _MAX_STATS_BYTES / gram_bytes(n_components))
             )
-            extent = np.where(width > 0, width, 0.0)
+            data_width = data_box[:, 1] - data_box[:, 0]
+            extent = np.where(width > 0, np.minimum(width, data_width), 0.0)
             occupied = float(np.prod(extent[extent > 0]))
             if coverage is not None:
                 occupied *= float(coverage.occupied().mean())
@@ -283,22 +498,20 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
                 n_features,
                 (occupied / n_tiles) ** (1 / max(1, np.count_nonzero(extent))),
             )
-        else:
-            side = np.broadcast_to(
-                np.asarray(self.tile_size, dtype=np.float64), width.shape
+            return Tiling.over(box, _counts_within(width, side, n_tiles), self.overlap)
+        side = np.broadcast_to(
+            np.asarray(self.tile_size, dtype=np.float64), width.shape
+        )
+        if side.shape != width.shape or not np.all(side > 0):
+            raise ValueError(
+                f"tile_size must be one positive side or one per column of X "
+                f"({n_features}); got {self.tile_size!r}."
             )
-            if side.shape != width.shape or not np.all(side > 0):
-                raise ValueError(
-                    f"tile_size must be one positive side or one per column of X "
-                    f"({n_features}); got {self.tile_size!r}."
-                )
         counts = [
             max(1, int(round(w / s))) if w > 0 and s > 0 else 1
             for w, s in zip(width, side, strict=True)
         ]
-        if isinstance(self.tile_size, str):
-            counts = _counts_within(width, side, n_tiles)
-        elif np.prod(np.asarray(counts, dtype=np.float64)) > max(
+        if n_rows is not None and np.prod(np.asarray(counts, dtype=np.float64)) > max(
             1, n_rows / (_POINTS_PER_COEFFICIENT * _MIN_FEATURES)
         ):
             raise ValueError(
@@ -309,22 +522,99 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
             )
         return Tiling.over(box, counts, self.overlap)
 
-    def _tiles_of(self, data, tiling, seed, sample_size):
-        """Every tile with rows in its support, and its sample."""
-        tiles = []
-        for index, rows, _ in tiling.tiles_of(data.X):
-            weights = data.sample_weight[rows]
-            tiles.append(
-                _Tile(
-                    index,
-                    tiling.support(index),
-                    rows,
-                    int(np.count_nonzero(weights)),
-                    float(weights.sum()),
-                    _bottom_rows(rows, seed, sample_size),
-                )
+    def _start(self, estimator, data, *, known_rows):
+        """What the first batch fixes: the tiling (``known_rows``: the
+        batch is all the data, whose number of rows may refuse a
+        ``tile_size``), the seeds, the training domain."""
+        params = self._fit_mapping_parameters()
+        rng = check_random_state(params["random_state"])
+        domain = self._domain_for(data)
+        n_rows = int(round(_positive_rows(data)))
+        tiling = self._tiling_for(
+            self._tiling_box(estimator, data),
+            data.box,
+            n_rows if known_rows or isinstance(self.tile_size, str) else None,
+            domain.coverage,
+            sum(block_sizes(estimator.n_components)),
+        )
+        hash_seed = int(rng.randint(_MAX_SEED))
+        seeds = rng.randint(_MAX_SEED, size=tiling.n_tiles + 1)
+        self.tiling_ = tiling
+        self.tiles_ = [None] * tiling.n_tiles
+        self.coarse_ = None
+        self._domain = domain
+        self._target_shape_ = (data.single_target, _n_targets(data))
+        none = _Rows.none(self.n_features_in_, _n_targets(data), data.X.dtype)
+        self._stream = _Stream(0, hash_seed, seeds, "auto", [none] * tiling.n_tiles)
+
+    def _batch_tiles(self, data, sample_size):
+        """The tiles the batch's weighted rows touch (see :class:`_Tile`)."""
+        tiling, stream = self.tiling_, self._stream
+        found = functools.partial(_tiles_of_rows, tiling, stream.hash_seed, sample_size)
+        if not data.is_dask:
+            summaries = found(data.X, data.sample_weight, stream.n_seen)
+        else:
+            from rmr_sklearn._dask import dask_reduce
+
+            summaries = dask_reduce(
+                data.X,
+                data.Y,
+                data.sample_weight,
+                self._chunk_validator(),
+                functools.partial(_chunk_tiles, found, stream.n_seen),
+                functools.partial(_merge_tiles, stream.hash_seed, sample_size),
             )
-        return tiles
+        return [
+            _Tile(index, tiling.support(index), *summary)
+            for index, summary in sorted(summaries.items())
+        ]
+
+    def _batch_rows(self, data, tiles):
+        """The batch's rows of ``tiles`` known in numpy: all of them for
+        numpy data; for dask, each tile's sample (all its rows when they
+        are few), fetched in one computation."""
+        offset = self._stream.n_seen
+        if not data.is_dask:
+            return {
+                tile.index: _Rows(*data.rows(tile.rows), offset + tile.rows)
+                for tile in tiles
+            }
+        if not tiles:
+            return {}
+        positions = np.unique(np.concatenate([tile.sample for tile in tiles]))
+        rows = _Rows(*data.rows(positions - offset), positions)
+        return {tile.index: rows.at(tile.sample) for tile in tiles}
+
+    def _batch_stats(self, data, requests):
+        """The statistics of the batch's rows in each tile of ``requests``
+        (a list of ``(tile, feature_map, y_offset, s_offset)``), by tile
+        index: numpy rows on threads, dask rows chunk by chunk."""
+        if not requests:
+            return {}
+        engine = self._engine_parameters()
+        if not data.is_dask:
+            stats = self._in_parallel(
+                _rows_stats,
+                [(*data.rows(tile.rows), rest, engine) for tile, *rest in requests],
+            )
+            return {
+                tile.index: s for (tile, *_), s in zip(requests, stats, strict=True)
+            }
+        from rmr_sklearn._dask import dask_reduce
+
+        # Each chunk's part holds the statistics of each requested tile its
+        # rows touch, n_touched x (M² + M (T + 1)) doubles: 2 MB a tile at
+        # M = 500, so a chunk of rows spread over the whole box of 64 tiles
+        # sends 128 MB to the tree sum (spatially sorted chunks touch few).
+        wanted = {tile.index: tuple(rest) for tile, *rest in requests}
+        return dask_reduce(
+            data.X,
+            data.Y,
+            data.sample_weight,
+            self._chunk_validator(),
+            functools.partial(_chunk_tile_stats, self.tiling_, wanted, engine),
+            _add_tile_stats,
+        )
 
     def _tile_parameters(self, estimator, tile, seed):
         """The mapping parameters of a tile: its features (fewer for a
@@ -344,88 +634,213 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
             "random_state": seed,
         }
 
-    def _shared_scale(self, estimator, data, tiles, seeds):
-        """The weight scale of every tile: the estimator's, or for "auto" the
-        median of the scales searched on the fullest tiles (at most
+    def _shared_scale(self, estimator, builds):
+        """The weight scale of the tiles built from this batch: the
+        estimator's; for "auto" the one fixed by an earlier batch, else the
+        median of the scales searched on the fullest tiles built (at most
         ``_PROBE_TILES``), each search given the budget of the tiles it
-        serves. Tiles of one size standardised by their supports share their
-        best scale (on the DEM's 64 tiles, within a sqrt(2) step: 0.75 to 0.8
-        n_components**(1/d)), and one search at full size chooses it better
-        than one per tile on a share of its rows and features."""
-        if estimator.weight_scale != "auto" or not tiles:
-            return estimator.weight_scale
-        fullest = sorted(tiles, key=lambda tile: -tile.n_rows)[:_PROBE_TILES]
-        scales = []
-        for tile in fullest:
-            params = self._tile_parameters(estimator, tile, seeds[tile.index])
+        serves, fixed for later batches once searched on a tile of its full
+        features. Tiles of one size standardised by their supports share
+        their best scale (on the DEM's 64 tiles, within a sqrt(2) step: 0.75
+        to 0.8 n_components**(1/d)), and one search at full size chooses it
+        better than one per tile on a share of its rows and features."""
+        stream = self._stream
+        if estimator.weight_scale != "auto" or stream.weight_scale != "auto":
+            return (
+                stream.weight_scale
+                if estimator.weight_scale == "auto"
+                else estimator.weight_scale
+            )
+        fullest = sorted(builds, key=lambda build: -build.tile.n_rows)[:_PROBE_TILES]
+        scales, full = [], False
+        for build in fullest:
+            params = self._tile_parameters(estimator, build.tile, build.seed)
             if params is None:
                 continue
+            full = full or params["n_components"] == estimator.n_components
             scales.append(
                 self._weight_scale_for(
-                    _sample_data(data, tile),
+                    _sample_data(build),
                     params,
                     estimator.fit_intercept,
-                    fits_served=len(tiles),
+                    fits_served=len(builds),
                 )
             )
-        return float(np.median(scales)) if scales else "auto"
+        if not scales:
+            return "auto"
+        scale = float(np.median(scales))
+        if full:
+            stream.weight_scale = scale
+        return scale
 
-    def _fit_tile(self, estimator, data, tile, seed, weight_scale):
-        """A tile's model from the rows of its support (numpy data)."""
-        params = self._tile_parameters(estimator, tile, seed)
+    def _plan_tile(self, estimator, build, weight_scale):
+        """A tile's mapping, the sample its choices are made on and the
+        statistics of its rows known in numpy; None for a tile too sparse
+        for a model of its own."""
+        params = self._tile_parameters(estimator, build.tile, build.seed)
         if params is None:
             return None
-        sample = _sample_data(data, tile)
+        sample = _sample_data(build)
         if weight_scale == "auto":
             weight_scale = self._weight_scale_for(
                 sample, params, estimator.fit_intercept
             )
         mapping = self._mapping_for(sample, params, weight_scale=weight_scale)
-        X, Y, sample_weight = data.rows(tile.rows)
-        y_offset, s_offset = self._references(sample, mapping)
-        (stats,) = sufficient_stats(
-            feature_map_of(mapping),
-            X,
-            Y,
-            sample_weight,
-            y_offset=y_offset,
-            s_offset=s_offset,
-            **self._engine_parameters(),
-        )
-        return self._tile_model(
-            estimator,
-            params["n_components"],
-            mapping,
-            stats,
-            tile,
-            seed,
-            data.single_target,
-            sample,
-        )
+        references = self._references(sample, mapping)
+        summed, stats = build.summed, None
+        if summed.n_rows:
+            stats = _rows_stats(
+                summed.X,
+                summed.Y,
+                summed.sample_weight,
+                (feature_map_of(mapping), *references),
+                self._engine_parameters(),
+            )
+        return _Plan(build, params["n_components"], mapping, references, sample, stats)
 
-    def _tile_model(
-        self, estimator, n_components, mapping, stats, tile, seed, single_target, sample
-    ):
+    def _tile_model(self, estimator, plan, batch_stats, single_target):
         """The tile's RMRegressor, solved from its statistics through the
         hook; an "auto" penalty cross-validated on its rows when they are
         few (all in the sample), else by GCV."""
+        build, sample = plan.build, plan.sample
+        parts = [part for part in (plan.stats, batch_stats) if part is not None]
+        stats = parts[0] if len(parts) == 1 else parts[0] + parts[1]
         model = clone(estimator).set_params(
-            n_components=n_components,
-            input_bounds=tile.support,
-            random_state=seed,
+            n_components=plan.n_components,
+            input_bounds=build.tile.support,
+            random_state=build.seed,
             n_jobs=1,
         )
         rows = {}
-        if tile.n_rows == sample.n_samples:
+        if build.tile.n_rows == sample.n_samples:
             Y = sample.Y[:, 0] if single_target else sample.Y
             rows = {"X": sample.X, "y": Y, "sample_weight": sample.sample_weight}
         return model.fit_mapped(
-            mapping,
+            plan.mapping,
             stats,
             domain=Domain(sample.box),
             single_target=single_target,
             **rows,
         )
+
+    def _add_batch(self, estimator, data, *, first_fit):
+        """Add a batch to the tiles: each tile it touches is continued from
+        its statistics (a tile of its full features), or built again from
+        its rows kept so far and the batch's (a tile still short of rows,
+        whose features grow with them, as ``fit`` gives them); then the
+        coarse model, while some tile has none of its own."""
+        stream, flat = self._stream, self._flat_indices()
+        sample_size = _SAMPLE_ROWS_PER_FEATURE * sum(
+            block_sizes(estimator.n_components)
+        )
+        tiles = self._batch_tiles(data, sample_size)
+        building = [t for t in tiles if stream.kept[flat[t.index]] is not None]
+        continuing = [t for t in tiles if stream.kept[flat[t.index]] is None]
+        fetched = self._batch_rows(data, building)
+        builds = []
+        for tile in building:
+            k = flat[tile.index]
+            kept = stream.kept[k]
+            rows = kept.joined(fetched[tile.index])
+            whole = _Tile(
+                tile.index,
+                tile.support,
+                None,
+                kept.n_rows + tile.n_rows,
+                kept.sum_w + tile.sum_w,
+                tile.box if not kept.n_rows else merge_boxes(kept.box, tile.box),
+                _bottom_rows(rows.positions, stream.hash_seed, sample_size),
+            )
+            # The batch's rows are all known unless a dask tile has more
+            # than its sample: those are summed chunk by chunk.
+            known = fetched[tile.index].n_rows == tile.n_rows
+            builds.append(
+                _Build(
+                    whole,
+                    rows,
+                    rows if known else kept,
+                    int(stream.seeds[k]),
+                    tile,
+                    data.single_target,
+                )
+            )
+        weight_scale = self._shared_scale(estimator, builds)
+        report_step(f"fitting {len(builds)} tiles, adding to {len(continuing)}")
+        plans = self._in_parallel(
+            self._plan_tile,
+            [(estimator, build, weight_scale) for build in builds],
+        )
+        requests = [
+            (tile, feature_map_of(model.mapping_), *_offsets(model.stats_))
+            for tile in continuing
+            for model in [self.tiles_[flat[tile.index]]]
+        ]
+        for build, plan in zip(builds, plans, strict=True):
+            if plan is not None and build.summed is not build.rows:
+                requests.append(
+                    (build.batch, feature_map_of(plan.mapping), *plan.references)
+                )
+        batch_stats = self._batch_stats(data, requests)
+        single_target = data.single_target
+        self._in_parallel(
+            self._continue_tile,
+            [(tile, batch_stats[tile.index], single_target) for tile in continuing],
+        )
+        models = self._in_parallel(
+            self._tile_model,
+            [
+                (estimator, plan, batch_stats.get(plan.build.tile.index), single_target)
+                for plan in plans
+                if plan is not None
+            ],
+        )
+        built = iter(models)
+        for build, plan in zip(builds, plans, strict=True):
+            k = flat[build.tile.index]
+            if plan is not None:
+                self.tiles_[k] = next(built)
+            full = plan is not None and plan.n_components == estimator.n_components
+            # A tile of its full features continues from its statistics; one
+            # short of rows keeps them (fewer than 3 n_components) to be built
+            # again with the next rows, as fit would build it.
+            stream.kept[k] = None if full else build.rows
+        self._add_to_coarse(estimator, data, first_fit=first_fit)
+        stream.n_seen += data.n_samples
+
+    def _continue_tile(self, tile, batch_stats, single_target):
+        """A tile of its full features, solved again with the batch's
+        statistics added to its own (through the hook)."""
+        model = self.tiles_[self._flat_indices()[tile.index]]
+        model.fit_mapped(
+            model.mapping_,
+            model.stats_ + batch_stats,
+            domain=Domain(merge_boxes(model.domain_, tile.box)),
+            single_target=single_target,
+        )
+
+    def _add_to_coarse(self, estimator, data, *, first_fit):
+        """The coarse model of all rows, kept while a tile has no model of
+        its own (once every tile has one, no tile ever loses it)."""
+        if all(model is not None for model in self.tiles_):
+            self.coarse_ = None
+            return
+        X, Y, sample_weight = data.X, data.Y, data.sample_weight
+        if not data.is_dask and data.single_target:
+            Y = Y[:, 0]
+        if self.coarse_ is None:
+            # Only a first batch can leave a tile without a model.
+            seed = int(self._stream.seeds[-1])
+            coarse = clone(estimator).set_params(random_state=seed)
+            self.coarse_ = (
+                coarse.fit(X, Y, sample_weight)
+                if first_fit
+                else coarse.partial_fit(X, Y, sample_weight)
+            )
+        else:
+            self.coarse_.partial_fit(X, Y, sample_weight)
+
+    def _flat_indices(self):
+        return {index: k for k, index in enumerate(self.tiling_.indices())}
 
     def _in_parallel(self, function, arguments):
         """``function(*args)`` for each of ``arguments``, tiles on threads,
@@ -447,10 +862,11 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
 
         Parameters
         ----------
-        X : array-like of shape (n_samples, n_features)
-            Training coordinates (float32 input is mapped in float32).
+        X : array-like or dask array of shape (n_samples, n_features)
+            Training coordinates (float32 input is mapped in float32). A
+            dask array's tiles are summed chunk by chunk on the workers.
         y : array-like of shape (n_samples,) or (n_samples, n_targets)
-            Target values.
+            Target values (a dask array for a dask X, or numpy).
         sample_weight : array-like of shape (n_samples,), default=None
             Non-negative weights of the samples.
 
@@ -461,42 +877,88 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
         """
         estimator = self._checked_estimator()
         data = self._validate_training(X, y, sample_weight, reset=True)
-        params = self._fit_mapping_parameters()
-        rng = check_random_state(params["random_state"])
-        domain = self._domain_for(data)
-        top = sum(block_sizes(estimator.n_components))
-        tiling = self._tiling_for(
-            data.box, np.count_nonzero(data.sample_weight), domain.coverage, top
-        )
-        sample_size = _SAMPLE_ROWS_PER_FEATURE * top
-        tiles = self._tiles_of(data, tiling, int(rng.randint(_MAX_SEED)), sample_size)
-        seeds = rng.randint(_MAX_SEED, size=tiling.n_tiles + 1)
-        flat = {index: k for k, index in enumerate(tiling.indices())}
-        tile_seeds = {tile.index: int(seeds[flat[tile.index]]) for tile in tiles}
-        weight_scale = self._shared_scale(estimator, data, tiles, tile_seeds)
-        report_step(f"fitting {len(tiles)} tiles")
-        fitted = self._in_parallel(
-            self._fit_tile,
-            [
-                (estimator, data, tile, tile_seeds[tile.index], weight_scale)
-                for tile in tiles
-            ],
-        )
-        models = [None] * tiling.n_tiles
-        for tile, model in zip(tiles, fitted, strict=True):
-            models[flat[tile.index]] = model
-        coarse = None
-        if any(model is None for model in models):
-            # Also the whole model of data too small for one tile of its own.
-            coarse = clone(estimator).set_params(random_state=int(seeds[-1]))
-            X_all, Y_all, w_all = data.rows(slice(None))
-            coarse.fit(X_all, Y_all[:, 0] if data.single_target else Y_all, w_all)
-        self.tiling_ = tiling
-        self.tiles_ = models
-        self.coarse_ = coarse
-        self._domain = domain
-        self._target_shape_ = (data.single_target, data.Y.shape[1])
+        self._start(estimator, data, known_rows=True)
+        self._add_batch(estimator, data, first_fit=True)
         return self
+
+    @fit_context(prefer_skip_nested_validation=True)
+    def partial_fit(self, X, y, sample_weight=None):
+        """Add one batch of data to the tiles it touches, exactly.
+
+        The first call (or ``fit``) fixes the tiling: over the estimator's
+        ``input_bounds`` when given, else over the first batch's bounding
+        box (and for ``tile_size="auto"`` from its number of rows). Each
+        later batch's rows go to the tiles whose support they touch (rows
+        outside the tiling to its edge tiles, which reach to infinity, with
+        a warning), and only those tiles are solved again. A tile of its
+        full features continues from its statistics, its mapping and
+        "auto" weight scale those of the batch that filled it, an "auto"
+        penalty chosen again by GCV; a tile with fewer than
+        ``3 * n_components`` rows so far keeps them and is built again from
+        them, as ``fit`` builds it; the coarse model is updated while some
+        tile has no model of its own.
+
+        Parameters
+        ----------
+        X : array-like or dask array of shape (n_samples, n_features)
+            A batch of coordinates.
+        y : array-like of shape (n_samples,) or (n_samples, n_targets)
+            Its targets.
+        sample_weight : array-like of shape (n_samples,), default=None
+            Non-negative weights of the batch's samples.
+
+        Returns
+        -------
+        self : object
+            Updated estimator.
+        """
+        estimator = self._checked_estimator()
+        first_call = not hasattr(self, "tiling_")
+        if not first_call and self._stream is None:
+            raise ValueError(
+                "This TiledRMR was compacted: its tiles dropped the statistics "
+                "and rows that partial_fit adds to, so it cannot continue the "
+                "fit exactly. Call partial_fit before compact(), or fit it "
+                "again on all the data."
+            )
+        data = self._validate_training(X, y, sample_weight, reset=first_call)
+        if first_call:
+            self._start(estimator, data, known_rows=False)
+            self._add_batch(estimator, data, first_fit=False)
+            return self
+        domain = self._checked_continuation(data)
+        self._add_batch(estimator, data, first_fit=False)
+        self._domain = domain
+        return self
+
+    def _checked_continuation(self, data):
+        """The training domain with a batch that continues the fit, or the
+        error that it cannot; a warning for rows outside the tiling."""
+        single_target, n_targets = self._target_shape_
+        if (data.single_target, _n_targets(data)) != (single_target, n_targets):
+            fitted = "1-d y" if single_target else f"y of {n_targets} columns"
+            given = (
+                "1-d y" if data.single_target else f"y of {_n_targets(data)} columns"
+            )
+            raise ValueError(
+                f"This TiledRMR was fitted with {fitted} but partial_fit got "
+                f"{given}; pass y of the same shape as in the first fit."
+            )
+        domain = self._domain_for(data, previous=self._domain)
+        low = np.array([edges[0] for edges in self.tiling_.edges])
+        high = np.array([edges[-1] for edges in self.tiling_.edges])
+        outside = (data.box[:, 0] < low) | (data.box[:, 1] > high)
+        if np.any(outside):
+            warnings.warn(
+                f"This partial_fit batch has rows outside the tiles that the "
+                f"first batch fixed, in column(s) {np.flatnonzero(outside).tolist()}; "
+                "the edge tiles fit them, with features spread over their own "
+                "support only. Pass input_bounds (the extent of all the data) "
+                "to the estimator to fix the tiles up front.",
+                UserWarning,
+                stacklevel=3,
+            )
+        return domain
 
     @property
     def n_tiles_(self):
@@ -518,7 +980,8 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
         return self._domain.box
 
     def compact(self):
-        """Drop what only continuing the fit needs, from every model.
+        """Drop what only continuing the fit needs, from every model: the
+        tiles' statistics and the rows kept for the tiles short of rows.
 
         Returns
         -------
@@ -529,6 +992,9 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
         for model in (*self.tiles_, self.coarse_):
             if model is not None:
                 model.compact()
+        # The rows kept for the tiles short of rows go too: partial_fit
+        # cannot continue a compact model.
+        self._stream = None
         return self
 
     # -- what prediction needs (PredictsRows) -------------------------------
@@ -645,15 +1111,17 @@ def _predict_tile(model, X, return_std):
     return mean, None if std is None else std.reshape(X.shape[0], -1)
 
 
-def _sample_data(data, tile):
-    """The training data of a tile's sample, with its moments; its weight is
-    the tile's (weights count as repeated rows, as everywhere)."""
-    X, Y, sample_weight = data.rows(tile.sample)
-    sample = TrainingData(X, Y, sample_weight, data.single_target, is_dask=False)
-    sample.x_mean, sample.x_scale = weighted_mean_and_scale(X, sample_weight)
-    sample.y_mean = np.average(Y, axis=0, weights=sample_weight)
-    sample.sum_w = tile.sum_w
-    sample.box = bounding_box(X)
+def _sample_data(build):
+    """The training data of a built tile's sample, with its moments; its
+    weight is the tile's (weights count as repeated rows, as everywhere)."""
+    rows = build.rows.at(build.tile.sample)
+    sample = TrainingData(
+        rows.X, rows.Y, rows.sample_weight, build.single_target, is_dask=False
+    )
+    sample.x_mean, sample.x_scale = weighted_mean_and_scale(rows.X, rows.sample_weight)
+    sample.y_mean = np.average(rows.Y, axis=0, weights=rows.sample_weight)
+    sample.sum_w = build.tile.sum_w
+    sample.box = bounding_box(rows.X)
     return sample
 
 

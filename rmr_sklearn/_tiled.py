@@ -34,6 +34,7 @@ from rmr_sklearn._compat import (
     validate_params,
 )
 from rmr_sklearn._domain import (
+    FAR_OUTSIDE,
     Domain,
     OutsideDomainWarning,
     bounding_box,
@@ -947,7 +948,10 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
         domain = self._domain_for(data, previous=self._domain)
         low = np.array([edges[0] for edges in self.tiling_.edges])
         high = np.array([edges[-1] for edges in self.tiling_.edges])
-        outside = (data.box[:, 0] < low) | (data.box[:, 1] > high)
+        # A random batch's box differs from the first's by a hair: only rows
+        # well out (as predictions far outside the domain) are worth a word.
+        margin = FAR_OUTSIDE * (high - low)
+        outside = (data.box[:, 0] < low - margin) | (data.box[:, 1] > high + margin)
         if np.any(outside):
             warnings.warn(
                 f"This partial_fit batch has rows outside the tiles that the "
@@ -956,7 +960,7 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
                 "support only. Pass input_bounds (the extent of all the data) "
                 "to the estimator to fix the tiles up front.",
                 UserWarning,
-                stacklevel=3,
+                stacklevel=4,
             )
         return domain
 

@@ -350,3 +350,58 @@ def test_predict_far_outside_the_domain_warns_for_dask_as_for_numpy(data):
     with pytest.warns(UserWarning, match="outside the training domain") as dask_warning:
         model.predict(da.from_array(far, chunks=(450, 2)))
     assert str(dask_warning[0].message) == str(numpy_warning[0].message)
+
+
+def _tiled(**params):
+    from rmr_sklearn import TiledRMR
+
+    # 2 x 2 tiles of 40 features: a tile's sample (320 rows) is smaller than
+    # its rows (about 500), so the tiles' statistics are summed chunk by chunk.
+    tile = RMRegressor(n_components=40, random_state=0, **params)
+    return TiledRMR(tile, tile_size=[3.0, 120.0], random_state=0)
+
+
+def _assert_same_tiled(left, right):
+    assert left.tiling_.shape == right.tiling_.shape
+    for a, b in zip(left.tiles_, right.tiles_, strict=True):
+        assert a.weight_scale_ == b.weight_scale_
+        assert_allclose(a.alpha_, b.alpha_, rtol=1e-9)
+        scale = np.abs(a.coef_).max()
+        assert_allclose(a.coef_, b.coef_, rtol=0, atol=1e-9 * scale)
+        assert_allclose(a.intercept_, b.intercept_, atol=1e-9 * scale)
+
+
+@pytest.mark.parametrize("weighted", [False, True])
+def test_tiled_on_dask_arrays_equals_numpy_fit(client, data, no_gather, weighted):
+    X, Y, sample_weight = data
+    weights = sample_weight.copy() if weighted else None
+    if weighted:
+        weights[:100] = 0.0
+    numpy_fit = _tiled().fit(X, Y, sample_weight=weights)
+    arrays = _as_dask(X, Y) + ([] if weights is None else _as_dask(weights))
+    dask_fit = _tiled().fit(*arrays)
+    assert numpy_fit.tiling_.shape == (2, 2) and numpy_fit.coarse_ is None
+    _assert_same_tiled(numpy_fit, dask_fit)
+    assert_allclose(dask_fit.domain_, numpy_fit.domain_)
+
+
+def test_tiled_dask_tiles_are_summed_on_the_workers(client, data):
+    X, Y, _ = data
+    with distributed.get_task_stream(client) as tasks:
+        _tiled().fit(*_as_dask(X, Y[:, 0]))
+    names = {str(task["key"]) for task in tasks.data}
+    assert any("_chunk_stats" in name for name in names)
+    assert any("_add_tile_stats" in name for name in names)
+
+
+def test_tiled_partial_fit_on_dask_batches_equals_numpy(client, data, no_gather):
+    X, Y, sample_weight = data
+    bounds = [[X[:, 0].min(), X[:, 0].max()], [X[:, 1].min(), X[:, 1].max()]]
+    fixed = {"weight_scale": 2.0, "alpha": 1e-3, "input_bounds": bounds}
+    numpy_stream, dask_stream = _tiled(**fixed), _tiled(**fixed)
+    for rows in np.array_split(np.arange(2000), 3):
+        numpy_stream.partial_fit(X[rows], Y[rows], sample_weight[rows])
+        dask_stream.partial_fit(*_as_dask(X[rows], Y[rows], sample_weight[rows]))
+    _assert_same_tiled(numpy_stream, dask_stream)
+    whole = _tiled(**fixed).fit(X, Y, sample_weight=sample_weight)
+    _assert_same_tiled(whole, dask_stream)

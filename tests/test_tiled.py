@@ -125,3 +125,144 @@ def test_a_tile_size_too_small_for_the_data_is_refused(survey):
     X, y = survey
     with pytest.raises(ValueError, match="larger tile_size"):
         TiledRMR(tile_size=0.01).fit(X, y)
+
+
+# -- partial_fit --------------------------------------------------------------
+
+BOUNDS = [[0.0, 12.0], [0.0, 12.0]]
+
+
+def _fixed_tile(**params):
+    """A tile model whose choices do not depend on the rows: partial_fit
+    over batches then equals fit on all of them."""
+    return RMRegressor(
+        n_components=100,
+        weight_scale=5.0,
+        alpha=1e-3,
+        input_bounds=BOUNDS,
+        random_state=0,
+        **params,
+    )
+
+
+def _assert_same_tiles(left, right, rtol=1e-9):
+    for a, b in zip(left.tiling_.edges, right.tiling_.edges, strict=True):
+        np.testing.assert_array_equal(a, b)
+    for a, b in zip(left.tiles_, right.tiles_, strict=True):
+        assert (a is None) == (b is None)
+        if a is not None:
+            scale = np.abs(a.coef_).max()
+            np.testing.assert_allclose(a.coef_, b.coef_, rtol=0, atol=rtol * scale)
+            np.testing.assert_allclose(a.intercept_, b.intercept_, atol=rtol * scale)
+
+
+@pytest.mark.parametrize("multi_output", [False, True])
+@pytest.mark.parametrize("weighted", [False, True])
+def test_partial_fit_batches_equal_one_fit(survey, multi_output, weighted):
+    X, y = survey
+    Y = np.column_stack([y, X[:, 0]]) if multi_output else y
+    weights = np.random.RandomState(3).uniform(0.5, 2.0, len(y)) if weighted else None
+    whole = TiledRMR(_fixed_tile(), tile_size=4.0, random_state=0)
+    whole.fit(X, Y, sample_weight=weights)
+    stream = TiledRMR(_fixed_tile(), tile_size=4.0, random_state=0)
+    # Batches of ~1,000 rows bring each tile fewer rows than its 100
+    # features need (300): tiles are built again from their kept rows until
+    # full, then continue from their statistics.
+    for rows in np.array_split(np.arange(len(y)), 6):
+        stream.partial_fit(X[rows], Y[rows], None if weights is None else weights[rows])
+    assert stream.n_tiles_ == whole.n_tiles_ == 9
+    _assert_same_tiles(whole, stream)
+    np.testing.assert_allclose(stream.predict(X), whole.predict(X), atol=1e-9)
+
+
+def test_partial_fit_after_fit_continues_it(survey):
+    X, y = survey
+    whole = TiledRMR(_fixed_tile(), tile_size=4.0, random_state=0).fit(X, y)
+    continued = TiledRMR(_fixed_tile(), tile_size=4.0, random_state=0)
+    continued.fit(X[:3000], y[:3000]).partial_fit(X[3000:], y[3000:])
+    _assert_same_tiles(whole, continued)
+
+
+def test_partial_fit_on_threads_equals_one_thread(survey):
+    X, y = survey
+    models = []
+    for n_jobs in (1, 2):
+        model = TiledRMR(_fixed_tile(), tile_size=4.0, n_jobs=n_jobs, random_state=0)
+        for rows in np.array_split(np.arange(len(y)), 3):
+            model.partial_fit(X[rows], y[rows])
+        models.append(model)
+    _assert_same_tiles(*models, rtol=1e-11)
+
+
+def test_partial_fit_with_auto_choices_is_close_to_fit(survey):
+    X, y = survey
+    tile = RMRegressor(n_components=150, random_state=0)
+    whole = TiledRMR(tile, tile_size=4.0, random_state=0).fit(X, y)
+    stream = TiledRMR(tile, tile_size=4.0, random_state=0)
+    for rows in np.array_split(np.random.RandomState(1).permutation(len(y)), 3):
+        stream.partial_fit(X[rows], y[rows])
+    assert stream.tiling_.shape == whole.tiling_.shape
+    # The first batch fills every tile (2,000 rows a tile's 450 need): the
+    # weight scale is the one searched on it, fixed for the later batches.
+    assert len({model.weight_scale_ for model in stream.tiles_}) == 1
+    X_test = np.random.RandomState(2).uniform(0.5, 11.5, size=(2000, 2))
+    y_test = _surface(X_test)
+    error = np.sqrt(np.mean((stream.predict(X_test) - y_test) ** 2))
+    fit_error = np.sqrt(np.mean((whole.predict(X_test) - y_test) ** 2))
+    assert error < 1.3 * fit_error + 0.01
+
+
+def test_tiles_empty_in_the_first_batch_get_their_model_later(survey):
+    X, y = survey
+    left = X[:, 0] < 4
+    stream = TiledRMR(_fixed_tile(), tile_size=4.0, random_state=0)
+    stream.partial_fit(X[left], y[left])
+    # input_bounds fixed the tiling over the whole survey; the tiles right of
+    # x = 4 have no rows yet, and predict with the coarse model.
+    assert stream.tiling_.shape == (3, 3)
+    assert stream.coarse_ is not None and None in stream.tiles_
+    stream.partial_fit(X[~left], y[~left])
+    assert stream.coarse_ is None and stream.n_tiles_ == 9
+    whole = TiledRMR(_fixed_tile(), tile_size=4.0, random_state=0).fit(X, y)
+    _assert_same_tiles(whole, stream)
+
+
+def test_rows_outside_the_first_batch_box_go_to_the_edge_tiles(survey):
+    X, y = survey
+    tile = RMRegressor(n_components=100, weight_scale=5.0, alpha=1e-3, random_state=0)
+    first = X[:, 0] < 8
+    stream = TiledRMR(tile, tile_size=4.0, random_state=0)
+    stream.partial_fit(X[first], y[first])
+    assert stream.tiling_.shape == (2, 3)
+    far = ~first
+    before = np.sqrt(np.mean((stream.predict(X[far]) - y[far]) ** 2))
+    with pytest.warns(UserWarning, match="outside the tiles"):
+        stream.partial_fit(X[far], y[far])
+    # No row is lost: the edge tiles (which reach to infinity) fitted them.
+    after = np.sqrt(np.mean((stream.predict(X[far]) - y[far]) ** 2))
+    assert after < 0.5 * before
+    np.testing.assert_array_equal(
+        stream.domain_, [[X[:, 0].min(), X[:, 0].max()], [X[:, 1].min(), X[:, 1].max()]]
+    )
+
+
+def test_fit_with_input_bounds_tiles_them(survey):
+    X, y = survey
+    inner = (X > 1).all(axis=1) & (X < 11).all(axis=1)
+    model = TiledRMR(_fixed_tile(), tile_size=4.0, random_state=0)
+    model.fit(X[inner], y[inner])
+    assert [edges[[0, -1]].tolist() for edges in model.tiling_.edges] == BOUNDS
+
+
+def test_partial_fit_errors(survey, tiled):
+    X, y = survey
+    compact = pickle.loads(pickle.dumps(tiled)).compact()
+    with pytest.raises(ValueError, match="compacted.*partial_fit before compact"):
+        compact.partial_fit(X[:100], y[:100])
+    model = pickle.loads(pickle.dumps(tiled))
+    with pytest.raises(ValueError, match="1-d y but partial_fit got y of 2"):
+        model.partial_fit(X[:100], np.column_stack([y[:100], y[:100]]))
+    with pytest.raises(ValueError, match="features"):
+        model.partial_fit(X[:100, :1], y[:100])
+    # Nothing fitted was lost.
+    np.testing.assert_array_equal(model.predict(X[:10]), tiled.predict(X[:10]))

@@ -272,7 +272,7 @@ class RMRBase:
             import dask
 
             data.box = bounding_box(
-                np.array(dask.compute(data.X.min(axis=0), data.X.max(axis=0))).T
+                np.array(dask.compute(data.X.min(axis=0), data.X.max(axis=0)))
             )
         if not data.is_dask:
             if previous is None:

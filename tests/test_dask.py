@@ -394,6 +394,7 @@ def test_tiled_dask_tiles_are_summed_on_the_workers(client, data):
     assert any("_add_tile_stats" in name for name in names)
 
 
+@pytest.mark.filterwarnings("error:This partial_fit batch has rows outside")
 def test_tiled_partial_fit_on_dask_batches_equals_numpy(client, data, no_gather):
     X, Y, sample_weight = data
     bounds = [[X[:, 0].min(), X[:, 0].max()], [X[:, 1].min(), X[:, 1].max()]]
@@ -403,5 +404,7 @@ def test_tiled_partial_fit_on_dask_batches_equals_numpy(client, data, no_gather)
         numpy_stream.partial_fit(X[rows], Y[rows], sample_weight[rows])
         dask_stream.partial_fit(*_as_dask(X[rows], Y[rows], sample_weight[rows]))
     _assert_same_tiled(numpy_stream, dask_stream)
+    # A later dask batch's box is its columns' (min, max), as numpy's.
+    assert_allclose(dask_stream.domain_, numpy_stream.domain_)
     whole = _tiled(**fixed).fit(X, Y, sample_weight=sample_weight)
     _assert_same_tiled(whole, dask_stream)

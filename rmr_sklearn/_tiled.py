@@ -317,7 +317,10 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
     estimator : RMRegressor, default=None
         The model of each tile; None means
         ``RMRegressor(n_components=500, sampling="halton")``.
-        Its ``input_bounds`` and ``random_state`` are replaced per tile (by the
+        Its ``input_bounds``, when given, is the box the tiles cut (else the
+        data's bounding box): known before the data, it fixes the tiling of a
+        stream (``partial_fit``) and makes ``fit`` tile the same box. Per
+        tile, ``input_bounds`` and ``random_state`` are replaced (by the
         tile's support, and a seed drawn from ``random_state``), and an
         ``n_components`` too large for a tile's rows is lowered for that tile.
         Closed-form solvers only.
@@ -379,8 +382,28 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
     average), with the tile's own mapping, standardised by the tile's
     support. An "auto" weight scale is searched on the three fullest tiles
     and their median serves all; an "auto" penalty is each tile's own,
-    chosen from its rows as :class:`RMRegressor` chooses it. Numpy input
-    only: no ``partial_fit`` or dask input yet.
+    chosen from its rows as :class:`RMRegressor` chooses it.
+
+    ``partial_fit`` is exact: the first batch fixes the tiling (over the
+    estimator's ``input_bounds``, else the batch's box; with
+    ``tile_size="auto"`` from the batch's number of rows, so give a
+    ``tile_size`` to a long stream) and the seeds; each batch's rows go to
+    the tiles they touch. A tile keeps its rows while it has fewer than
+    ``3 * n_components`` (at most that many rows a tile) and is built again
+    from them at each batch, as ``fit`` builds it; once full, its mapping
+    and "auto" weight scale are those of the batch that filled it, and it
+    continues from its statistics (an "auto" penalty chosen again by GCV).
+    So with ``input_bounds`` and a numeric ``weight_scale`` and ``alpha``,
+    batches give the model of one ``fit`` on all of them, to rounding. The
+    shared "auto" weight scale is fixed by the first batch that fills a
+    tile. Rows outside a tiling fixed by the first batch are fitted by the
+    edge tiles (whose weights reach to infinity), with a warning.
+
+    Dask arrays are fitted chunk by chunk on the workers: each chunk's rows
+    are routed to their tiles, whose counts, boxes and samples (the same
+    rows as for numpy) and then statistics are tree-summed; only the
+    samples and the M x M sums reach the client. The model equals the numpy
+    one to rounding.
 
     Examples
     --------
@@ -394,6 +417,17 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
     >>> model.tiling_.shape
     (2, 2)
     >>> bool(model.score(X, y) > 0.99)
+    True
+
+    A stream, its tiling fixed up front by the tile model's ``input_bounds``:
+
+    >>> tile = RMRegressor(
+    ...     n_components=200, input_bounds=[[0, 10], [0, 10]], random_state=0
+    ... )
+    >>> stream = TiledRMR(tile, tile_size=5.0, random_state=0)
+    >>> for batch in np.array_split(np.arange(3000), 3):
+    ...     stream = stream.partial_fit(X[batch], y[batch])
+    >>> bool(stream.score(X, y) > 0.99)
     True
     """
 

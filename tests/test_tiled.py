@@ -227,6 +227,8 @@ def test_tiles_empty_in_the_first_batch_get_their_model_later(survey):
     _assert_same_tiles(whole, stream)
 
 
+# Before the far batch, its rows lie outside the training domain.
+@pytest.mark.filterwarnings("ignore:.*outside the training domain")
 def test_rows_outside_the_first_batch_box_go_to_the_edge_tiles(survey):
     X, y = survey
     tile = RMRegressor(n_components=100, weight_scale=5.0, alpha=1e-3, random_state=0)

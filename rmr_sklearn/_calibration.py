@@ -184,20 +184,20 @@ def _subsample(rows, size, rng):
     return rows if rows.size <= size else rng.choice(rows, size, replace=False)
 
 
-def held_out_references(model, plan):
+def held_out_references(solver, stats, intercept, n_components, plan):
     """``(y_offset, s_offset)`` of the statistics of a fitted model's
-    held-out sets (those of its own statistics, or of its intercept when
-    compact), after checking that they can be solved and held in memory."""
-    if model.solver == "sgd":
+    held-out sets (those of its own statistics ``stats``, or of its
+    ``intercept`` (T,) when it kept none), after checking that they can be
+    solved (``solver``) and held in memory (``n_components`` features)."""
+    if solver == "sgd":
         raise ValueError(
             "calibrate solves each held-out set's model from statistics, "
             "which solver='sgd' does not keep; fit with a closed-form solver."
         )
-    n_components = model.coef.shape[0]
     check_gram_fits_memory(n_components, n_matrices=plan.n_groups + 3)
-    if model.stats is not None:
-        return model.stats.y_offset, model.stats.s_offset
-    return model.intercept, np.zeros(n_components)
+    if stats is not None:
+        return stats.y_offset, stats.s_offset
+    return np.atleast_1d(np.asarray(intercept, np.float64)), np.zeros(n_components)
 
 
 def held_out_predictions(feature_map, group_stats, plan, rows, model, with_posterior):
@@ -211,7 +211,8 @@ def held_out_predictions(feature_map, group_stats, plan, rows, model, with_poste
         One per group of ``plan``.
     plan : CalibrationPlan
     rows : list of ndarray
-        The evaluated rows' X (numpy), one per held-out set.
+        The evaluated rows' X (numpy), one per held-out set; a set of no
+        rows is not solved.
     model : dict
         ``alpha``, ``solver``, ``fit_intercept`` and ``penalty_weights`` of
         the model being calibrated.
@@ -227,7 +228,14 @@ def held_out_predictions(feature_map, group_stats, plan, rows, model, with_poste
     for part in group_stats[1:]:
         total.iadd(part)
     predictions, stds = [], [] if with_posterior else None
+    n_targets = total.cross.shape[1]
     for (left_out, _), X in zip(plan.held_out, rows, strict=True):
+        if len(X) == 0:
+            # A tile that holds none of the set's rows: nothing to solve.
+            predictions.append(np.zeros((0, n_targets)))
+            if with_posterior:
+                stds.append(np.zeros((0, n_targets)))
+            continue
         train = total.copy()
         for group in left_out:
             train = train - group_stats[group]

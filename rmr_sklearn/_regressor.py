@@ -483,7 +483,9 @@ class RMRegressor(
         """Each held-out set's model, solved with this model's penalty from
         the groups' statistics (one labelled pass), at its rows."""
         model = self._fitted
-        references = held_out_references(model, plan)
+        references = held_out_references(
+            model.solver, model.stats, model.intercept, model.coef.shape[0], plan
+        )
         group_stats = self._stats(
             model.mapping, data, *references, plan.labels, n_groups=plan.n_groups
         )

@@ -25,6 +25,8 @@ from rmr_sklearn._base import (
     TrainingData,
     engine_parameters,
 )
+from rmr_sklearn._calibration import held_out_predictions, held_out_references
+from rmr_sklearn._choosing.penalty import penalty_weights_of
 from rmr_sklearn._compat import (
     HasMethods,
     Interval,
@@ -496,6 +498,7 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
         self.coarse_ = coarse
         self._domain = domain
         self._target_shape_ = (data.single_target, data.Y.shape[1])
+        self._calibration = None
         return self
 
     @property
@@ -617,6 +620,79 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
                     )
         return grid, None if variance is None else np.sqrt(variance)
 
+    # -- calibration (CalibratesPredictions) ---------------------------------
+
+    def _uncertainty_calibration(self):
+        return self.__dict__.get("_calibration")
+
+    def _set_uncertainty_calibration(self, calibration):
+        self._calibration = calibration
+
+    def _held_out_predictions(self, data, plan, rows):
+        """Each held-out set's tiled model at its rows, as :meth:`predict`
+        blends the tiles' models: every model (a tile's, or the coarse one
+        for the tiles without) sums the statistics of its training rows per
+        group of ``plan`` in one labelled pass, and solves each held-out
+        set's model from its totals minus the groups the set leaves out,
+        with its own penalty; the posterior variances are blended likewise."""
+        # The tiled fit holds its rows in memory; so does its calibration.
+        X, Y, weight = data.rows(slice(None))
+        # A compact model has no statistics: no posterior (stats_ says why).
+        with_posterior = all(
+            hasattr(model, "stats_")
+            for model in (*self.tiles_, self.coarse_)
+            if model is not None
+        )
+        per_set = [self._all_tiles(X_set) for X_set in rows]
+        jobs, served = [], []
+        supports = {
+            index: tile_rows for index, tile_rows, _ in self.tiling_.tiles_of(X)
+        }
+        for t, (index, model) in enumerate(
+            zip(self.tiling_.indices(), self.tiles_, strict=True)
+        ):
+            at = [tiles[t][1] for tiles in per_set]
+            if model is not None and any(r.size for r in at):
+                served.append((t,))
+                jobs.append((model, supports[index], at))
+        # The coarse model, at the rows of every tile without a model.
+        coarse_tiles = [t for t, model in enumerate(self.tiles_) if model is None]
+        if coarse_tiles:
+            at = [
+                np.unique(np.concatenate([tiles[t][1] for t in coarse_tiles]))
+                for tiles in per_set
+            ]
+            served.append(tuple(coarse_tiles))
+            jobs.append((self.coarse_, slice(None), at))
+        results = self._in_parallel(
+            _held_out_of_model,
+            [
+                (
+                    model,
+                    (X[train], Y[train], weight[train], plan.labels[train]),
+                    plan,
+                    [X_set[r] for X_set, r in zip(rows, at, strict=True)],
+                    with_posterior,
+                    self._engine_parameters(),
+                )
+                for model, train, at in jobs
+            ],
+        )
+        _, n_targets = self._target_shape_
+        means = [np.zeros((len(X_set), n_targets)) for X_set in rows]
+        variances = [np.zeros_like(mean) for mean in means]
+        for tiles, (_, _, at), (predictions, stds) in zip(
+            served, jobs, results, strict=True
+        ):
+            for k, tiles_of_set in enumerate(per_set):
+                for t in tiles:
+                    _, tile_rows, w = tiles_of_set[t]
+                    position = np.searchsorted(at[k], tile_rows)
+                    means[k][tile_rows] += w[:, None] * predictions[k][position]
+                    if with_posterior:
+                        variances[k][tile_rows] += w[:, None] * stds[k][position] ** 2
+        return means, [np.sqrt(v) for v in variances] if with_posterior else None
+
 
 def _counts_within(width, side, n_tiles):
     """Tiles per column of sides about ``side`` whose number is at most
@@ -635,6 +711,43 @@ def _counts_within(width, side, n_tiles):
         if width[longest] <= 0 or np.prod(grown) > n_tiles:
             return [int(c) for c in counts]
         counts = grown
+
+
+def _held_out_of_model(model, training, plan, rows, with_posterior, engine):
+    """``(predictions, stds)`` of each held-out set's model of a fitted
+    RMRegressor at its rows ``rows``: its training rows ``training``,
+    ``(X, Y, sample_weight, labels)``, summed per group of ``plan`` under
+    its mapping, and each set's model solved from them with its penalty
+    (see :func:`~rmr_sklearn._calibration.held_out_predictions`)."""
+    X, Y, sample_weight, labels = training
+    feature_map = feature_map_of(model.mapping_)
+    y_offset, s_offset = held_out_references(
+        model.solver,
+        model.stats_ if with_posterior else None,
+        model.intercept_,
+        feature_map.n_components,
+        plan,
+    )
+    group_stats = sufficient_stats(
+        feature_map,
+        X,
+        Y,
+        sample_weight,
+        labels,
+        y_offset=y_offset,
+        s_offset=s_offset,
+        n_groups=plan.n_groups,
+        **engine,
+    )
+    settings = {
+        "alpha": model.alpha_,
+        "solver": model.solver,
+        "fit_intercept": model.fit_intercept,
+        "penalty_weights": penalty_weights_of(model.get_params(deep=False)),
+    }
+    return held_out_predictions(
+        feature_map, group_stats, plan, rows, settings, with_posterior
+    )
 
 
 def _predict_tile(model, X, return_std):

@@ -196,7 +196,7 @@ class CalibratesPredictions:
         predict_mean, _ = self._row_predictors(False)
 
         def sums(X, Y, weight):
-            squared = np.where(weight > 0, (Y - predict_mean(X)) ** 2, 0.0)
+            squared = np.where(weight[:, None] > 0, (Y - predict_mean(X)) ** 2, 0.0)
             return residual_sums(X, squared.mean(axis=1), coverage)
 
         if not data.is_dask:

@@ -4,7 +4,7 @@ import warnings
 import numpy as np
 import pytest
 
-from rmr_sklearn import BaggedRMR, RMRegressor, RMRegressorCV
+from rmr_sklearn import BaggedRMR, RMRegressor, RMRegressorCV, TiledRMR
 from rmr_sklearn.datasets import make_terrain
 
 
@@ -154,3 +154,119 @@ def test_an_estimator_without_the_hooks_says_so():
     assert Plain()._uncertainty_calibration() is None
     with pytest.raises(TypeError, match="Plain does not support calibrate"):
         Plain()._set_uncertainty_calibration(object())
+
+
+# -- the tiled model ---------------------------------------------------------
+
+
+def tiled_small(**params):
+    tile = small().set_params(n_components=60)
+    return TiledRMR(tile, tile_size=500.0, random_state=0, **params)
+
+
+@pytest.fixture(scope="module")
+def tiled_calibrated(holed):
+    X, y, _, _ = holed
+    return tiled_small().fit(X, y).calibrate(X, y)
+
+
+def test_tiled_calibrated_std_sees_the_hole(holed, tiled_calibrated):
+    X, y, X_hole, y_hole = holed
+    assert tiled_calibrated.n_tiles_ == 4
+    uncalibrated = tiled_small().fit(X, y)
+    pred, std = tiled_calibrated.predict(X_hole, return_std=True)
+    _, posterior_std = uncalibrated.predict(X_hole, return_std=True)
+    rmse = np.sqrt(np.mean((y_hole - pred) ** 2))
+    assert 0.5 <= np.mean(std) / rmse <= 2.0
+    assert np.mean(std) > 2 * np.mean(posterior_std)
+    lower, upper = tiled_calibrated.predict_interval(X_hole, coverage=0.9)
+    assert np.all(lower <= pred) and np.all(pred <= upper)
+    assert np.mean((y_hole >= lower) & (y_hole <= upper)) >= 0.8
+
+
+def test_tiled_grid_std_is_the_rows_std(tiled_calibrated):
+    xs, ys = np.linspace(0, 1000, 30), np.linspace(0, 1000, 20)
+    _, grid_std = tiled_calibrated.predict_grid(xs, ys, return_std=True)
+    points = np.column_stack([np.tile(xs, ys.size), np.repeat(ys, xs.size)])
+    _, std = tiled_calibrated.predict(points, return_std=True)
+    np.testing.assert_allclose(grid_std.ravel(), std, rtol=1e-6)
+    lower, upper = tiled_calibrated.predict_grid_interval(xs, ys)
+    row_lower, _ = tiled_calibrated.predict_interval(points)
+    np.testing.assert_allclose(lower.ravel(), row_lower, rtol=1e-6, atol=1e-6)
+
+
+def test_tiled_pickle_keeps_and_a_new_fit_forgets(holed, tiled_calibrated):
+    X, y, X_hole, _ = holed
+    model = pickle.loads(pickle.dumps(tiled_calibrated))
+    np.testing.assert_array_equal(
+        model.predict_interval(X_hole)[0],
+        tiled_calibrated.predict_interval(X_hole)[0],
+    )
+    model.fit(X, y)
+    with pytest.raises(ValueError, match="not calibrated"):
+        model.predict_interval(X_hole)
+    _, std = model.predict(X_hole, return_std=True)
+    _, posterior_std = tiled_small().fit(X, y).predict(X_hole, return_std=True)
+    np.testing.assert_array_equal(std, posterior_std)
+
+
+def test_tiled_multi_output(holed):
+    X, y, X_hole, _ = holed
+    Y = np.column_stack([y, -2 * y])
+    model = tiled_small().fit(X, Y).calibrate(X, Y)
+    lower, upper = model.predict_interval(X_hole)
+    assert lower.shape == upper.shape == (len(X_hole), 2)
+    # The second target is the first scaled by -2: so are its widths.
+    np.testing.assert_allclose(
+        (upper - lower)[:, 1], 2 * (upper - lower)[:, 0], rtol=1e-6
+    )
+
+
+def _plan_keeping_the_box(X):
+    """The calibration plan of X with the rows at the box's ends never held
+    out, so that a refit without a held-out set cuts the same tiles."""
+    from dataclasses import replace
+
+    from rmr_sklearn._calibration import N_BLOCK_FOLDS, calibration_plan
+
+    plan = calibration_plan(X, len(X), 2, seed=0)
+    labels = plan.labels.copy()
+    labels[np.concatenate([X.argmin(axis=0), X.argmax(axis=0)])] = N_BLOCK_FOLDS
+    evaluated = tuple(
+        rows[labels[rows] == group]
+        for rows, (_, group) in zip(plan.evaluated, plan.held_out, strict=True)
+    )
+    return replace(plan, labels=labels, evaluated=evaluated)
+
+
+def test_tiled_held_out_predictions_are_those_of_a_refit():
+    # The statistics path is exact: each held-out set's blended prediction
+    # and posterior std are those of a TiledRMR refitted without its groups
+    # (fixed weight scale and penalty, so that the refit chooses alike; the
+    # coarse model, for the sparse corner tile, standardised by fixed bounds).
+    rng = np.random.RandomState(0)
+    X = rng.uniform(0, 12, size=(12000, 2))
+    corner = np.all(X > 7.7, axis=1)
+    X = X[~corner | (np.arange(len(X)) % 40 == 0)]
+    y = np.sin(2.5 * X[:, 0]) * np.cos(2.0 * X[:, 1]) + 0.05 * rng.normal(size=len(X))
+    tile = RMRegressor(
+        n_components=80,
+        weight_scale=3.0,
+        alpha=1e-3,
+        input_bounds=[[0.0, 12.0], [0.0, 12.0]],
+        random_state=0,
+    )
+    model = TiledRMR(tile, tile_size=4.0, random_state=0).fit(X, y)
+    assert model.coarse_ is not None and model.n_tiles_ == 8
+    plan = _plan_keeping_the_box(X)
+    data = model._validate_training(X, y, None, reset=False)
+    rows = [X[evaluated] for evaluated in plan.evaluated]
+    predictions, stds = model._held_out_predictions(data, plan, rows)
+    for (left_out, _), X_set, prediction, std in zip(
+        plan.held_out, rows, predictions, stds, strict=True
+    ):
+        kept = ~np.isin(plan.labels, left_out)
+        refit = TiledRMR(tile, tile_size=4.0, random_state=0).fit(X[kept], y[kept])
+        refit_prediction, refit_std = refit.predict(X_set, return_std=True)
+        np.testing.assert_allclose(prediction[:, 0], refit_prediction, atol=1e-8)
+        np.testing.assert_allclose(std[:, 0], refit_std, rtol=1e-8)

@@ -1,11 +1,11 @@
-"""Calibrated uncertainty: ``RMRegressor().fit(...).calibrate(...)`` at random
-gaps and in holes.
+"""Calibrated uncertainty: ``RMRegressor().fit(...).calibrate(...)`` and
+``TiledRMR().fit(...).calibrate(...)`` at random gaps and in holes.
 
 Each scenario is one of ``bench_holes.py``'s (the same data, holes and a
 random 10% of the other points held out as gaps), plus the synthetic terrain
-of the issue (a 160 m square hole at three seeds). The default RMRegressor
-is fitted on the rest, then calibrated on the same rows. By region (the
-gaps, each hole):
+of the issue (a 160 m square hole at three seeds). Each default model
+(RMRegressor and TiledRMR) is fitted on the rest, then calibrated on the
+same rows. By model and region (the gaps, each hole):
 
 1. what the held-out error grows with: Spearman's rank correlation of
    |residual| with the distance to the nearest training point, the
@@ -22,6 +22,7 @@ gaps, each hole):
    a 2000 x 2000 grid over the values alone (target <= 2x).
 
     python benchmarks/bench_uncertainty.py [--planet PATH] [--only NAME ...]
+        [--models RMRegressor TiledRMR]
 """
 
 import argparse
@@ -34,13 +35,17 @@ from _common import DEFAULT_PLANET
 from scipy.spatial import cKDTree
 from scipy.stats import spearmanr
 
-from rmr_sklearn import RMRegressor
+from rmr_sklearn import RMRegressor, TiledRMR
 from rmr_sklearn.datasets import load_jacksboro_dem, load_xyz, make_terrain
 
 SEED = 0
 GAP_SHARE = 0.1
 COVERAGE = 0.9
 GRID_SIDE = 2000
+MODELS = {
+    "RMRegressor": lambda: RMRegressor(random_state=SEED),
+    "TiledRMR": lambda: TiledRMR(random_state=SEED),
+}
 
 
 def cut(X, y, holes, seed):
@@ -128,14 +133,10 @@ def growth(X_train, X_q, residual, posterior_std):
     ]
 
 
-def measure(name, scenario):
-    data = scenario()
-    if data is None:
-        print(f"== {name}: data not found, skipped ==\n")
-        return []
+def measure(name, data, model_name):
     X, y, holes = data
     train, gaps, in_hole = cut(X, y, holes, SEED)
-    model = RMRegressor(random_state=SEED)
+    model = MODELS[model_name]()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         start = time.perf_counter()
@@ -154,7 +155,8 @@ def measure(name, scenario):
             for _, m in regions
         ]
     print(
-        f"== {name}: {train.sum()} training points; fit {fit_s:.1f} s, calibrate "
+        f"== {name}, {model_name}: {train.sum()} training points; fit {fit_s:.1f} s, "
+        f"calibrate "
         f"{calibrate_s:.1f} s ({calibrate_s / fit_s:.2f}x, target <= 3x) =="
     )
     print(
@@ -175,6 +177,7 @@ def measure(name, scenario):
             oracle = 2 * float(np.quantile(np.abs(residual), COVERAGE))
         row = {
             "data": name,
+            "model": model_name,
             "region": label,
             "ratio": float(np.mean(std)) / rmse,
             "cov90": float(np.mean((y[mask] >= low) & (y[mask] <= high))),
@@ -199,10 +202,10 @@ def measure(name, scenario):
     return rows
 
 
-def grid_cost():
+def grid_cost(model_name):
     """The std on a 2000 x 2000 grid against the values alone."""
     X, y = make_terrain(20_000, extent=1000.0, random_state=SEED)
-    model = RMRegressor(random_state=SEED).fit(X, y).calibrate(X, y)
+    model = MODELS[model_name]().fit(X, y).calibrate(X, y)
     xs = ys = np.linspace(0.0, 1000.0, GRID_SIDE)
     start = time.perf_counter()
     model.predict_grid(xs, ys)
@@ -211,13 +214,15 @@ def grid_cost():
     model.predict_grid(xs, ys, return_std=True)
     both_s = time.perf_counter() - start
     print(
-        f"== {GRID_SIDE} x {GRID_SIDE} grid (terrain, calibrated): values "
+        f"== {GRID_SIDE} x {GRID_SIDE} grid (terrain, calibrated {model_name}): values "
         f"{values_s:.2f} s, values and std {both_s:.2f} s "
         f"({both_s / values_s:.2f}x, target <= 2x) ==\n"
     )
 
 
-def verdicts(rows):
+def verdicts(rows, model_name):
+    print(f"-- {model_name} --")
+    rows = [row for row in rows if row["model"] == model_name]
     gap_rows = [row for row in rows if row["region"] == "gaps"]
     hole_rows = [row for row in rows if row["region"] != "gaps"]
     checks = [
@@ -244,14 +249,22 @@ def main():
         **{f"terrain-{s}": terrain_seed_scenario(s) for s in (0, 1, 2)},
     }
     parser.add_argument("--only", nargs="+", choices=[*scenarios, "grid"])
+    parser.add_argument("--models", nargs="+", choices=list(MODELS), default=MODELS)
     args = parser.parse_args()
     rows = []
     for name, scenario in scenarios.items():
         if args.only is None or name in args.only:
-            rows += measure(name, scenario)
+            data = scenario()
+            if data is None:
+                print(f"== {name}: data not found, skipped ==\n")
+                continue
+            for model_name in args.models:
+                rows += measure(name, data, model_name)
     if args.only is None or "grid" in args.only:
-        grid_cost()
-    verdicts(rows)
+        for model_name in args.models:
+            grid_cost(model_name)
+    for model_name in args.models:
+        verdicts(rows, model_name)
 
 
 if __name__ == "__main__":

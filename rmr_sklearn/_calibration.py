@@ -38,11 +38,12 @@ __all__ = [
     "coarse_axis",
     "fit_calibration",
     "grid_distance",
+    "grid_interpolation",
     "group_occupancy",
     "held_out_distance",
     "held_out_predictions",
     "held_out_references",
-    "interpolation_matrix",
+    "interpolation_weights",
     "local_scale_field",
     "near_distance",
     "residual_sums",
@@ -334,43 +335,58 @@ def field_at(field, coverage, X, *, beyond=True):
 
 def grid_distance(coverage, xs, ys):
     """:func:`row_distance` at the points of the grid ``xs`` x ``ys``, shape
-    (n_y, n_x): separable interpolation, about ``(n_x + n_y) * 256`` work."""
+    (n_y, n_x): separable interpolation, about ``4 n_x n_y`` work."""
     if coverage is None:
         return np.zeros((ys.size, xs.size))
     field = _distance_field(coverage.occupied(), coverage.cell)
-    centres = [
-        coverage.origin[axis] + (np.arange(coverage.shape[axis]) + 0.5) * coverage.cell
-        for axis in (0, 1)
-    ]
-    wx = interpolation_matrix(xs, centres[0])
-    wy = interpolation_matrix(ys, centres[1])
+    centres = _cell_centres(coverage.origin, coverage.cell, field.shape)
     outside_x = np.maximum(centres[0][0] - xs, 0) + np.maximum(xs - centres[0][-1], 0)
     outside_y = np.maximum(centres[1][0] - ys, 0) + np.maximum(ys - centres[1][-1], 0)
-    return wy @ field.T @ wx.T + np.hypot(outside_y[:, None], outside_x[None, :])
+    distance = grid_interpolation(field, *centres, xs, ys)
+    return distance + np.hypot(outside_y[:, None], outside_x[None, :])
 
 
-def interpolation_matrix(points, knots):
-    """The (n_points, n_knots) weights of linear interpolation at ``points``
-    between increasing ``knots``, constant beyond them."""
+def _cell_centres(origin, cell, shape):
+    """The centres of a raster's cells along each of its two axes."""
+    return [origin[axis] + (np.arange(shape[axis]) + 0.5) * cell for axis in (0, 1)]
+
+
+def interpolation_weights(points, knots):
+    """``(left, right, t)`` of linear interpolation at ``points`` between
+    increasing ``knots``, constant beyond them: the value at a point is
+    ``(1 - t) * values[left] + t * values[right]``."""
     points = np.asarray(points, dtype=np.float64)
-    weights = np.zeros((points.size, knots.size))
     if knots.size == 1:
-        weights[:, 0] = 1.0
-        return weights
+        first = np.zeros(points.size, dtype=np.intp)
+        return first, first, np.zeros(points.size)
     right = np.clip(np.searchsorted(knots, points), 1, knots.size - 1)
     left = right - 1
     t = np.clip((points - knots[left]) / (knots[right] - knots[left]), 0.0, 1.0)
-    rows = np.arange(points.size)
-    weights[rows, left] = 1.0 - t
-    weights[rows, right] += t
-    return weights
+    return left, right, t
+
+
+def grid_interpolation(field, x_knots, y_knots, xs, ys):
+    """A field at the knots, ``field[i, j, ...]`` at ``(x_knots[i],
+    y_knots[j])``, interpolated bilinearly at the grid ``xs`` x ``ys``,
+    shape (n_y, n_x, ...), constant beyond the knots, by gathers of
+    :func:`interpolation_weights` along each axis: about ``4 n_x n_y`` work
+    (products with dense interpolation matrices cost ``n_x n_y`` times the
+    knots: a 2000 x 2000 grid of a 256-cell raster, 10⁹)."""
+    field = np.asarray(field, dtype=np.float64)
+    trailing = (1,) * (field.ndim - 2)
+    left, right, t = interpolation_weights(xs, x_knots)
+    t = t.reshape(-1, 1, *trailing)
+    along_x = np.swapaxes(field[left] * (1.0 - t) + field[right] * t, 0, 1)
+    left, right, t = interpolation_weights(ys, y_knots)
+    t = t.reshape(-1, 1, *trailing)
+    return along_x[left] * (1.0 - t) + along_x[right] * t
 
 
 def coarse_axis(axis, size=COARSE_GRID_POINTS):
     """At most ``size`` evenly spaced coordinates spanning ``axis``; the axis
     itself when it is as short."""
     if axis.size <= size:
-        return np.unique(axis)  # increasing, as interpolation_matrix needs
+        return np.unique(axis)  # increasing, as interpolation_weights needs
     return np.linspace(axis.min(), axis.max(), size)
 
 
@@ -417,12 +433,7 @@ def local_scale_field(sums, counts):
 def _grid_field(field, origin, cell, xs, ys):
     """A cell-centred field interpolated bilinearly at the grid ``xs`` x
     ``ys``, (n_y, n_x), constant beyond the centres."""
-    centres = [
-        origin[axis] + (np.arange(field.shape[axis]) + 0.5) * cell for axis in (0, 1)
-    ]
-    wx = interpolation_matrix(xs, centres[0])
-    wy = interpolation_matrix(ys, centres[1])
-    return wy @ field.T @ wx.T
+    return grid_interpolation(field, *_cell_centres(origin, cell, field.shape), xs, ys)
 
 
 # -- the relation --------------------------------------------------------------

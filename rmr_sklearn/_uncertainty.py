@@ -44,9 +44,9 @@ from rmr_sklearn._calibration import (
     field_at,
     fit_calibration,
     grid_distance,
+    grid_interpolation,
     group_occupancy,
     held_out_distance,
-    interpolation_matrix,
     local_scale_field,
     near_distance,
     residual_sums,
@@ -372,8 +372,7 @@ class CalibratesPredictions:
             _, posterior_std = self._row_predictors(True)
             points = np.column_stack([np.tile(xc, yc.size), np.repeat(yc, xc.size)])
             coarse = posterior_std(points).reshape(yc.size, xc.size, -1)
-            wx, wy = interpolation_matrix(xs, xc), interpolation_matrix(ys, yc)
-            variance = np.einsum("yi,ijt,xj->yxt", wy, coarse**2, wx, optimize=True)
+            variance = grid_interpolation(np.swapaxes(coarse**2, 0, 1), xc, yc, xs, ys)
             posterior = np.sqrt(np.maximum(variance, 0.0))
         scale = calibration.grid_local_scale(xs, ys)
         std = calibration.std(posterior, distance, scale)

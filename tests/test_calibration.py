@@ -14,9 +14,10 @@ from rmr_sklearn._calibration import (
     field_at,
     fit_calibration,
     grid_distance,
+    grid_interpolation,
     group_occupancy,
     held_out_distance,
-    interpolation_matrix,
+    interpolation_weights,
     local_scale_field,
     near_distance,
     residual_sums,
@@ -50,12 +51,29 @@ def test_plan_without_two_columns_is_random_folds():
     assert np.bincount(plan.labels).min() >= 500 // plan.n_groups
 
 
-def test_interpolation_matrix_is_linear_and_constant_beyond():
+def test_interpolation_is_linear_and_constant_beyond():
     knots = np.array([0.0, 1.0, 3.0])
-    weights = interpolation_matrix(np.array([-1.0, 0.5, 2.0, 5.0]), knots)
-    np.testing.assert_allclose(weights.sum(axis=1), 1.0)
-    np.testing.assert_allclose(weights @ knots, [0.0, 0.5, 2.0, 3.0])
+    left, right, t = interpolation_weights(np.array([-1.0, 0.5, 2.0, 5.0]), knots)
+    values = (1 - t) * knots[left] + t * knots[right]
+    np.testing.assert_allclose(values, [0.0, 0.5, 2.0, 3.0])
     assert coarse_axis(np.arange(10.0), 4).tolist() == [0.0, 3.0, 6.0, 9.0]
+
+
+def test_grid_interpolation_is_bilinear_on_every_trailing_column():
+    x_knots, y_knots = np.array([0.0, 1.0, 3.0, 4.0]), np.array([0.0, 2.0, 5.0])
+    xx, yy = np.meshgrid(x_knots, y_knots, indexing="ij")
+    field = np.stack([1 + 2 * xx - yy + 0.5 * xx * yy, xx * yy], axis=-1)
+    xs, ys = np.array([-1.0, 0.5, 2.5, 4.0, 6.0]), np.array([-2.0, 1.0, 3.5, 9.0])
+    grid = grid_interpolation(field, x_knots, y_knots, xs, ys)
+    assert grid.shape == (ys.size, xs.size, 2)
+    # Bilinear in each cell is exact on a bilinear field; beyond the knots
+    # each axis is clamped.
+    cx, cy = np.clip(xs, 0, 4)[None, :], np.clip(ys, 0, 5)[:, None]
+    np.testing.assert_allclose(grid[..., 0], 1 + 2 * cx - cy + 0.5 * cx * cy)
+    np.testing.assert_allclose(grid[..., 1], cx * cy)
+    np.testing.assert_allclose(
+        grid_interpolation(field[..., 1], x_knots, y_knots, xs, ys), grid[..., 1]
+    )
 
 
 def test_distances_agree_on_rows_and_grids_and_see_holes():

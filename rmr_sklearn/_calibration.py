@@ -43,6 +43,7 @@ __all__ = [
     "held_out_distance",
     "held_out_predictions",
     "held_out_references",
+    "hole_scaled",
     "interpolation_weights",
     "local_scale_field",
     "near_distance",
@@ -293,29 +294,52 @@ def _occupancy(X, labels, n_groups, coverage):
     return occupied
 
 
-def _distance_field(occupied, cell):
-    """Distance from each cell's centre to the nearest occupied cell's."""
+def _distance_field(occupied, cell, hole_near=None):
+    """Distance from each cell's centre to the nearest occupied cell's; with
+    ``hole_near``, beyond it scaled by the size of the hole (see
+    :func:`hole_scaled`)."""
     if occupied.all() or not occupied.any():
         return np.zeros(occupied.shape)
-    return ndimage.distance_transform_edt(~occupied, sampling=cell)
+    field = ndimage.distance_transform_edt(~occupied, sampling=cell)
+    return field if hole_near is None else hole_scaled(field, hole_near)
 
 
-def held_out_distance(occupancy, left_out, coverage, X):
+def hole_scaled(field, near):
+    """A distance field whose cells farther than ``near`` from the data read
+    ``near + sqrt((d - near) (R - near))``, R the largest distance of their
+    hole (the connected cells farther than ``near``): the same distance to
+    the data is farther in a larger hole, up to R at its centre. The error
+    of a point in a hole grows with the hole's size, not only with its
+    distance to the hole's edge: at the same distance, a hole larger than
+    the calibration's blocks was filled worse than they were, a smaller one
+    better."""
+    holes, n_holes = ndimage.label(field > near, structure=np.ones((3, 3)))
+    if n_holes == 0:
+        return field
+    radius = np.concatenate(
+        [[near], ndimage.maximum(field, holes, np.arange(1, n_holes + 1))]
+    )
+    depth = np.sqrt(np.maximum(field - near, 0.0) * (radius[holes] - near))
+    return np.where(holes > 0, near + depth, field)
+
+
+def held_out_distance(occupancy, left_out, coverage, X, hole_near=None):
     """:func:`row_distance` of rows X to the cells of the groups not in
     ``left_out``."""
     kept = np.delete(occupancy, list(left_out), axis=0).any(axis=0)
-    field = _distance_field(kept, coverage.cell)
+    field = _distance_field(kept, coverage.cell, hole_near)
     return field_at(field, coverage, X)
 
 
-def row_distance(coverage, X):
+def row_distance(coverage, X, hole_near=None):
     """Distance from rows X (n, 2) to the training points, as the calibration
     measures it: the distance between coverage cells' centres (an exact
-    transform of the raster), interpolated bilinearly at X, plus the
-    distance to the raster for rows outside it. Zeros without a coverage."""
+    transform of the raster; with ``hole_near``, :func:`hole_scaled`),
+    interpolated bilinearly at X, plus the distance to the raster for rows
+    outside it. Zeros without a coverage."""
     if coverage is None:
         return np.zeros(len(X))
-    field = _distance_field(coverage.occupied(), coverage.cell)
+    field = _distance_field(coverage.occupied(), coverage.cell, hole_near)
     return field_at(field, coverage, X)
 
 
@@ -333,12 +357,12 @@ def field_at(field, coverage, X, *, beyond=True):
     return values + np.hypot(*((index - clamped) * coverage.cell).T)
 
 
-def grid_distance(coverage, xs, ys):
+def grid_distance(coverage, xs, ys, hole_near=None):
     """:func:`row_distance` at the points of the grid ``xs`` x ``ys``, shape
     (n_y, n_x): separable interpolation, about ``4 n_x n_y`` work."""
     if coverage is None:
         return np.zeros((ys.size, xs.size))
-    field = _distance_field(coverage.occupied(), coverage.cell)
+    field = _distance_field(coverage.occupied(), coverage.cell, hole_near)
     centres = _cell_centres(coverage.origin, coverage.cell, field.shape)
     outside_x = np.maximum(centres[0][0] - xs, 0) + np.maximum(xs - centres[0][-1], 0)
     outside_y = np.maximum(centres[1][0] - ys, 0) + np.maximum(ys - centres[1][-1], 0)
@@ -489,6 +513,9 @@ class UncertaintyCalibration:
     block_quantiles : ndarray of shape (n_blocks, len(BLOCK_LEVELS), T) or None
         Each held-out block's quantiles of its far rows' scores; the far
         class's quantile is at least their ``BLOCK_SHARE`` quantile.
+    hole_near : float or None
+        The distances it was fitted on are :func:`hole_scaled` beyond this
+        (the ``near`` of the gaps); None, raw distances.
     """
 
     knots: np.ndarray
@@ -503,6 +530,7 @@ class UncertaintyCalibration:
     field_origin: np.ndarray | None = None
     field_cell: float = 0.0
     block_quantiles: np.ndarray | None = None
+    hole_near: float | None = None
 
     def local_scale(self, X):
         """The local scale of the residuals at rows X (n, 2), (n,)."""
@@ -576,6 +604,7 @@ def fit_calibration(
     local_scale=None,
     field=None,
     block=None,
+    hole_near=None,
 ):
     """The :class:`UncertaintyCalibration` of held-out residuals.
 
@@ -605,6 +634,9 @@ def fit_calibration(
     block : ndarray of int of shape (n,), default=None
         The spatial block of each row, for the far class's per-block
         quantiles; None gives none.
+    hole_near : float, default=None
+        Whether (and beyond which distance) ``distance`` is
+        :func:`hole_scaled`, to keep for the distances of new points.
 
     Returns
     -------
@@ -660,6 +692,7 @@ def fit_calibration(
         origin,
         cell,
         _block_quantiles(scores, distance > near, block),
+        hole_near,
     )
 
 

@@ -153,18 +153,33 @@ class CalibratesPredictions:
             data, plan, [X for X, _, _ in rows]
         )
         coverage = self._training_domain().coverage
+        near, hole_near = 0.0, None
         if coverage is None:
             distances = [np.zeros(len(X)) for X, _, _ in rows]
         else:
             occupancy = group_occupancy(data.X, plan.labels, plan.n_groups, coverage)
-            distances = [
-                held_out_distance(occupancy, left_out, coverage, X)
-                for (left_out, _), (X, _, _) in zip(plan.held_out, rows, strict=True)
-            ]
+
+            def held_out_distances(hole_near):
+                return [
+                    held_out_distance(occupancy, left_out, coverage, X, hole_near)
+                    for (left_out, _), (X, _, _) in zip(
+                        plan.held_out, rows, strict=True
+                    )
+                ]
+
+            # "Near" from the gaps' distances; beyond it, hole-scaled.
+            distances = held_out_distances(None)
+            near = near_distance(
+                np.concatenate(
+                    [d for d, gap in zip(distances, plan.gaps, strict=True) if gap]
+                    or [np.zeros(0)]
+                )
+            )
+            hole_near = near
+            distances = held_out_distances(hole_near)
         scored = np.concatenate([weight > 0 for _, _, weight in rows])
         truth = np.concatenate([Y for _, Y, _ in rows])
         residuals = truth - np.concatenate(predictions)
-        gap_distances = [d for d, gap in zip(distances, plan.gaps, strict=True) if gap]
         gap = np.concatenate(
             [np.full(len(d), gap) for d, gap in zip(distances, plan.gaps, strict=True)]
         )
@@ -181,11 +196,12 @@ class CalibratesPredictions:
             residuals[scored],
             None if stds is None else np.concatenate(stds)[scored],
             np.concatenate(distances)[scored],
-            near_distance(np.concatenate(gap_distances or [np.zeros(0)])),
+            near,
             gap=gap[scored],
             local_scale=local_scale,
             field=field,
             block=blocks,
+            hole_near=hole_near,
         )
         self._set_uncertainty_calibration(calibration)
         return self
@@ -260,7 +276,8 @@ class CalibratesPredictions:
 
         def bounds(X):
             mean, std = predict_mean(X), predict_std(X)
-            half = calibration.half_width(std, row_distance(raster, X), coverage)
+            distance = row_distance(raster, X, calibration.hole_near)
+            half = calibration.half_width(std, distance, coverage)
             return np.concatenate([mean - half, mean + half], axis=1).astype(X.dtype)
 
         self._warn_if_outside_domain(X)
@@ -303,7 +320,9 @@ class CalibratesPredictions:
             xs, ys, return_std=True, mask_distance=mask_distance
         )
         xs, ys = np.ravel(xs).astype(np.float64), np.ravel(ys).astype(np.float64)
-        distance = grid_distance(self._training_domain().coverage, xs, ys)
+        distance = grid_distance(
+            self._training_domain().coverage, xs, ys, calibration.hole_near
+        )
         shape = std.shape
         std = std.reshape(-1, ys.size, xs.size)
         half = calibration.half_width(np.moveaxis(std, 0, -1), distance, coverage)
@@ -324,7 +343,8 @@ class CalibratesPredictions:
 
         def predict_std(X):
             posterior = None if posterior_std is None else posterior_std(X)
-            distance, scale = row_distance(raster, X), calibration.local_scale(X)
+            distance = row_distance(raster, X, calibration.hole_near)
+            scale = calibration.local_scale(X)
             std = calibration.std(posterior, distance, scale)
             return std.astype(X.dtype, copy=False)
 
@@ -363,7 +383,9 @@ class CalibratesPredictions:
         if calibration is None:
             return self._grid_values(xs, ys, return_std)
         grid, _ = self._grid_values(xs, ys, False)
-        distance = grid_distance(self._training_domain().coverage, xs, ys)
+        distance = grid_distance(
+            self._training_domain().coverage, xs, ys, calibration.hole_near
+        )
         posterior = None
         if calibration.uses_posterior:
             xc, yc = coarse_axis(xs), coarse_axis(ys)

@@ -171,3 +171,26 @@ def test_blocks_tile_the_box():
     box = np.array([[0.0, 8.0], [0.0, 8.0]])
     X = np.array([[0.5, 0.5], [7.9, 0.5], [8.0, 8.0]])
     assert block_of(box, X).tolist() == [0, 7 * 8, 63]
+
+
+def test_hole_scaled_distance_is_farther_in_a_larger_hole():
+    X = grid_points(80)
+    small = np.all((X >= 10) & (X < 20), axis=1)
+    large = np.all((X >= 40) & (X < 70), axis=1)
+    box = np.array([[0.0, 79.0], [0.0, 79.0]])
+    coverage = Coverage.of_points(X[~small & ~large], box)
+    near = 1.0
+    # At the same distance (3) from the data, farther in the larger hole;
+    # near the data and at a hole's centre, the distance itself.
+    points = np.array([[12.5, 14.5], [42.5, 54.5], [5.0, 5.0], [54.5, 54.5]])
+    raw = row_distance(coverage, points)
+    scaled = row_distance(coverage, points, near)
+    assert raw[0] == pytest.approx(raw[1], rel=0.1)
+    assert raw[0] <= scaled[0] < 0.7 * scaled[1] and raw[1] < scaled[1]
+    np.testing.assert_allclose(scaled[2:], raw[2:], rtol=0.01)
+    xs = ys = np.linspace(0.0, 79.0, 17)
+    grid_points_ = np.column_stack([np.tile(xs, ys.size), np.repeat(ys, xs.size)])
+    np.testing.assert_allclose(
+        grid_distance(coverage, xs, ys, near).ravel(),
+        row_distance(coverage, grid_points_, near),
+    )

@@ -38,11 +38,13 @@ __all__ = [
     "coarse_axis",
     "fit_calibration",
     "grid_distance",
+    "grid_interpolation",
     "group_occupancy",
     "held_out_distance",
     "held_out_predictions",
     "held_out_references",
-    "interpolation_matrix",
+    "hole_scaled",
+    "interpolation_weights",
     "local_scale_field",
     "near_distance",
     "residual_sums",
@@ -184,20 +186,20 @@ def _subsample(rows, size, rng):
     return rows if rows.size <= size else rng.choice(rows, size, replace=False)
 
 
-def held_out_references(model, plan):
+def held_out_references(solver, stats, intercept, n_components, plan):
     """``(y_offset, s_offset)`` of the statistics of a fitted model's
-    held-out sets (those of its own statistics, or of its intercept when
-    compact), after checking that they can be solved and held in memory."""
-    if model.solver == "sgd":
+    held-out sets (those of its own statistics ``stats``, or of its
+    ``intercept`` (T,) when it kept none), after checking that they can be
+    solved (``solver``) and held in memory (``n_components`` features)."""
+    if solver == "sgd":
         raise ValueError(
             "calibrate solves each held-out set's model from statistics, "
             "which solver='sgd' does not keep; fit with a closed-form solver."
         )
-    n_components = model.coef.shape[0]
     check_gram_fits_memory(n_components, n_matrices=plan.n_groups + 3)
-    if model.stats is not None:
-        return model.stats.y_offset, model.stats.s_offset
-    return model.intercept, np.zeros(n_components)
+    if stats is not None:
+        return stats.y_offset, stats.s_offset
+    return np.atleast_1d(np.asarray(intercept, np.float64)), np.zeros(n_components)
 
 
 def held_out_predictions(feature_map, group_stats, plan, rows, model, with_posterior):
@@ -211,7 +213,8 @@ def held_out_predictions(feature_map, group_stats, plan, rows, model, with_poste
         One per group of ``plan``.
     plan : CalibrationPlan
     rows : list of ndarray
-        The evaluated rows' X (numpy), one per held-out set.
+        The evaluated rows' X (numpy), one per held-out set; a set of no
+        rows is not solved.
     model : dict
         ``alpha``, ``solver``, ``fit_intercept`` and ``penalty_weights`` of
         the model being calibrated.
@@ -227,7 +230,14 @@ def held_out_predictions(feature_map, group_stats, plan, rows, model, with_poste
     for part in group_stats[1:]:
         total.iadd(part)
     predictions, stds = [], [] if with_posterior else None
+    n_targets = total.cross.shape[1]
     for (left_out, _), X in zip(plan.held_out, rows, strict=True):
+        if len(X) == 0:
+            # A tile that holds none of the set's rows: nothing to solve.
+            predictions.append(np.zeros((0, n_targets)))
+            if with_posterior:
+                stds.append(np.zeros((0, n_targets)))
+            continue
         train = total.copy()
         for group in left_out:
             train = train - group_stats[group]
@@ -284,29 +294,52 @@ def _occupancy(X, labels, n_groups, coverage):
     return occupied
 
 
-def _distance_field(occupied, cell):
-    """Distance from each cell's centre to the nearest occupied cell's."""
+def _distance_field(occupied, cell, hole_near=None):
+    """Distance from each cell's centre to the nearest occupied cell's; with
+    ``hole_near``, beyond it scaled by the size of the hole (see
+    :func:`hole_scaled`)."""
     if occupied.all() or not occupied.any():
         return np.zeros(occupied.shape)
-    return ndimage.distance_transform_edt(~occupied, sampling=cell)
+    field = ndimage.distance_transform_edt(~occupied, sampling=cell)
+    return field if hole_near is None else hole_scaled(field, hole_near)
 
 
-def held_out_distance(occupancy, left_out, coverage, X):
+def hole_scaled(field, near):
+    """A distance field whose cells farther than ``near`` from the data read
+    ``near + sqrt((d - near) (R - near))``, R the largest distance of their
+    hole (the connected cells farther than ``near``): the same distance to
+    the data is farther in a larger hole, up to R at its centre. The error
+    of a point in a hole grows with the hole's size, not only with its
+    distance to the hole's edge: at the same distance, a hole larger than
+    the calibration's blocks was filled worse than they were, a smaller one
+    better."""
+    holes, n_holes = ndimage.label(field > near, structure=np.ones((3, 3)))
+    if n_holes == 0:
+        return field
+    radius = np.concatenate(
+        [[near], ndimage.maximum(field, holes, np.arange(1, n_holes + 1))]
+    )
+    depth = np.sqrt(np.maximum(field - near, 0.0) * (radius[holes] - near))
+    return np.where(holes > 0, near + depth, field)
+
+
+def held_out_distance(occupancy, left_out, coverage, X, hole_near=None):
     """:func:`row_distance` of rows X to the cells of the groups not in
     ``left_out``."""
     kept = np.delete(occupancy, list(left_out), axis=0).any(axis=0)
-    field = _distance_field(kept, coverage.cell)
+    field = _distance_field(kept, coverage.cell, hole_near)
     return field_at(field, coverage, X)
 
 
-def row_distance(coverage, X):
+def row_distance(coverage, X, hole_near=None):
     """Distance from rows X (n, 2) to the training points, as the calibration
     measures it: the distance between coverage cells' centres (an exact
-    transform of the raster), interpolated bilinearly at X, plus the
-    distance to the raster for rows outside it. Zeros without a coverage."""
+    transform of the raster; with ``hole_near``, :func:`hole_scaled`),
+    interpolated bilinearly at X, plus the distance to the raster for rows
+    outside it. Zeros without a coverage."""
     if coverage is None:
         return np.zeros(len(X))
-    field = _distance_field(coverage.occupied(), coverage.cell)
+    field = _distance_field(coverage.occupied(), coverage.cell, hole_near)
     return field_at(field, coverage, X)
 
 
@@ -324,45 +357,60 @@ def field_at(field, coverage, X, *, beyond=True):
     return values + np.hypot(*((index - clamped) * coverage.cell).T)
 
 
-def grid_distance(coverage, xs, ys):
+def grid_distance(coverage, xs, ys, hole_near=None):
     """:func:`row_distance` at the points of the grid ``xs`` x ``ys``, shape
-    (n_y, n_x): separable interpolation, about ``(n_x + n_y) * 256`` work."""
+    (n_y, n_x): separable interpolation, about ``4 n_x n_y`` work."""
     if coverage is None:
         return np.zeros((ys.size, xs.size))
-    field = _distance_field(coverage.occupied(), coverage.cell)
-    centres = [
-        coverage.origin[axis] + (np.arange(coverage.shape[axis]) + 0.5) * coverage.cell
-        for axis in (0, 1)
-    ]
-    wx = interpolation_matrix(xs, centres[0])
-    wy = interpolation_matrix(ys, centres[1])
+    field = _distance_field(coverage.occupied(), coverage.cell, hole_near)
+    centres = _cell_centres(coverage.origin, coverage.cell, field.shape)
     outside_x = np.maximum(centres[0][0] - xs, 0) + np.maximum(xs - centres[0][-1], 0)
     outside_y = np.maximum(centres[1][0] - ys, 0) + np.maximum(ys - centres[1][-1], 0)
-    return wy @ field.T @ wx.T + np.hypot(outside_y[:, None], outside_x[None, :])
+    distance = grid_interpolation(field, *centres, xs, ys)
+    return distance + np.hypot(outside_y[:, None], outside_x[None, :])
 
 
-def interpolation_matrix(points, knots):
-    """The (n_points, n_knots) weights of linear interpolation at ``points``
-    between increasing ``knots``, constant beyond them."""
+def _cell_centres(origin, cell, shape):
+    """The centres of a raster's cells along each of its two axes."""
+    return [origin[axis] + (np.arange(shape[axis]) + 0.5) * cell for axis in (0, 1)]
+
+
+def interpolation_weights(points, knots):
+    """``(left, right, t)`` of linear interpolation at ``points`` between
+    increasing ``knots``, constant beyond them: the value at a point is
+    ``(1 - t) * values[left] + t * values[right]``."""
     points = np.asarray(points, dtype=np.float64)
-    weights = np.zeros((points.size, knots.size))
     if knots.size == 1:
-        weights[:, 0] = 1.0
-        return weights
+        first = np.zeros(points.size, dtype=np.intp)
+        return first, first, np.zeros(points.size)
     right = np.clip(np.searchsorted(knots, points), 1, knots.size - 1)
     left = right - 1
     t = np.clip((points - knots[left]) / (knots[right] - knots[left]), 0.0, 1.0)
-    rows = np.arange(points.size)
-    weights[rows, left] = 1.0 - t
-    weights[rows, right] += t
-    return weights
+    return left, right, t
+
+
+def grid_interpolation(field, x_knots, y_knots, xs, ys):
+    """A field at the knots, ``field[i, j, ...]`` at ``(x_knots[i],
+    y_knots[j])``, interpolated bilinearly at the grid ``xs`` x ``ys``,
+    shape (n_y, n_x, ...), constant beyond the knots, by gathers of
+    :func:`interpolation_weights` along each axis: about ``4 n_x n_y`` work
+    (products with dense interpolation matrices cost ``n_x n_y`` times the
+    knots: a 2000 x 2000 grid of a 256-cell raster, 10⁹)."""
+    field = np.asarray(field, dtype=np.float64)
+    trailing = (1,) * (field.ndim - 2)
+    left, right, t = interpolation_weights(xs, x_knots)
+    t = t.reshape(-1, 1, *trailing)
+    along_x = np.swapaxes(field[left] * (1.0 - t) + field[right] * t, 0, 1)
+    left, right, t = interpolation_weights(ys, y_knots)
+    t = t.reshape(-1, 1, *trailing)
+    return along_x[left] * (1.0 - t) + along_x[right] * t
 
 
 def coarse_axis(axis, size=COARSE_GRID_POINTS):
     """At most ``size`` evenly spaced coordinates spanning ``axis``; the axis
     itself when it is as short."""
     if axis.size <= size:
-        return np.unique(axis)  # increasing, as interpolation_matrix needs
+        return np.unique(axis)  # increasing, as interpolation_weights needs
     return np.linspace(axis.min(), axis.max(), size)
 
 
@@ -409,12 +457,7 @@ def local_scale_field(sums, counts):
 def _grid_field(field, origin, cell, xs, ys):
     """A cell-centred field interpolated bilinearly at the grid ``xs`` x
     ``ys``, (n_y, n_x), constant beyond the centres."""
-    centres = [
-        origin[axis] + (np.arange(field.shape[axis]) + 0.5) * cell for axis in (0, 1)
-    ]
-    wx = interpolation_matrix(xs, centres[0])
-    wy = interpolation_matrix(ys, centres[1])
-    return wy @ field.T @ wx.T
+    return grid_interpolation(field, *_cell_centres(origin, cell, field.shape), xs, ys)
 
 
 # -- the relation --------------------------------------------------------------
@@ -470,6 +513,9 @@ class UncertaintyCalibration:
     block_quantiles : ndarray of shape (n_blocks, len(BLOCK_LEVELS), T) or None
         Each held-out block's quantiles of its far rows' scores; the far
         class's quantile is at least their ``BLOCK_SHARE`` quantile.
+    hole_near : float or None
+        The distances it was fitted on are :func:`hole_scaled` beyond this
+        (the ``near`` of the gaps); None, raw distances.
     """
 
     knots: np.ndarray
@@ -484,6 +530,7 @@ class UncertaintyCalibration:
     field_origin: np.ndarray | None = None
     field_cell: float = 0.0
     block_quantiles: np.ndarray | None = None
+    hole_near: float | None = None
 
     def local_scale(self, X):
         """The local scale of the residuals at rows X (n, 2), (n,)."""
@@ -557,6 +604,7 @@ def fit_calibration(
     local_scale=None,
     field=None,
     block=None,
+    hole_near=None,
 ):
     """The :class:`UncertaintyCalibration` of held-out residuals.
 
@@ -586,6 +634,9 @@ def fit_calibration(
     block : ndarray of int of shape (n,), default=None
         The spatial block of each row, for the far class's per-block
         quantiles; None gives none.
+    hole_near : float, default=None
+        Whether (and beyond which distance) ``distance`` is
+        :func:`hole_scaled`, to keep for the distances of new points.
 
     Returns
     -------
@@ -641,6 +692,7 @@ def fit_calibration(
         origin,
         cell,
         _block_quantiles(scores, distance > near, block),
+        hole_near,
     )
 
 

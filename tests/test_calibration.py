@@ -14,9 +14,10 @@ from rmr_sklearn._calibration import (
     field_at,
     fit_calibration,
     grid_distance,
+    grid_interpolation,
     group_occupancy,
     held_out_distance,
-    interpolation_matrix,
+    interpolation_weights,
     local_scale_field,
     near_distance,
     residual_sums,
@@ -50,12 +51,29 @@ def test_plan_without_two_columns_is_random_folds():
     assert np.bincount(plan.labels).min() >= 500 // plan.n_groups
 
 
-def test_interpolation_matrix_is_linear_and_constant_beyond():
+def test_interpolation_is_linear_and_constant_beyond():
     knots = np.array([0.0, 1.0, 3.0])
-    weights = interpolation_matrix(np.array([-1.0, 0.5, 2.0, 5.0]), knots)
-    np.testing.assert_allclose(weights.sum(axis=1), 1.0)
-    np.testing.assert_allclose(weights @ knots, [0.0, 0.5, 2.0, 3.0])
+    left, right, t = interpolation_weights(np.array([-1.0, 0.5, 2.0, 5.0]), knots)
+    values = (1 - t) * knots[left] + t * knots[right]
+    np.testing.assert_allclose(values, [0.0, 0.5, 2.0, 3.0])
     assert coarse_axis(np.arange(10.0), 4).tolist() == [0.0, 3.0, 6.0, 9.0]
+
+
+def test_grid_interpolation_is_bilinear_on_every_trailing_column():
+    x_knots, y_knots = np.array([0.0, 1.0, 3.0, 4.0]), np.array([0.0, 2.0, 5.0])
+    xx, yy = np.meshgrid(x_knots, y_knots, indexing="ij")
+    field = np.stack([1 + 2 * xx - yy + 0.5 * xx * yy, xx * yy], axis=-1)
+    xs, ys = np.array([-1.0, 0.5, 2.5, 4.0, 6.0]), np.array([-2.0, 1.0, 3.5, 9.0])
+    grid = grid_interpolation(field, x_knots, y_knots, xs, ys)
+    assert grid.shape == (ys.size, xs.size, 2)
+    # Bilinear in each cell is exact on a bilinear field; beyond the knots
+    # each axis is clamped.
+    cx, cy = np.clip(xs, 0, 4)[None, :], np.clip(ys, 0, 5)[:, None]
+    np.testing.assert_allclose(grid[..., 0], 1 + 2 * cx - cy + 0.5 * cx * cy)
+    np.testing.assert_allclose(grid[..., 1], cx * cy)
+    np.testing.assert_allclose(
+        grid_interpolation(field[..., 1], x_knots, y_knots, xs, ys), grid[..., 1]
+    )
 
 
 def test_distances_agree_on_rows_and_grids_and_see_holes():
@@ -153,3 +171,26 @@ def test_blocks_tile_the_box():
     box = np.array([[0.0, 8.0], [0.0, 8.0]])
     X = np.array([[0.5, 0.5], [7.9, 0.5], [8.0, 8.0]])
     assert block_of(box, X).tolist() == [0, 7 * 8, 63]
+
+
+def test_hole_scaled_distance_is_farther_in_a_larger_hole():
+    X = grid_points(80)
+    small = np.all((X >= 10) & (X < 20), axis=1)
+    large = np.all((X >= 40) & (X < 70), axis=1)
+    box = np.array([[0.0, 79.0], [0.0, 79.0]])
+    coverage = Coverage.of_points(X[~small & ~large], box)
+    near = 1.0
+    # At the same distance (3) from the data, farther in the larger hole;
+    # near the data and at a hole's centre, the distance itself.
+    points = np.array([[12.5, 14.5], [42.5, 54.5], [5.0, 5.0], [54.5, 54.5]])
+    raw = row_distance(coverage, points)
+    scaled = row_distance(coverage, points, near)
+    assert raw[0] == pytest.approx(raw[1], rel=0.1)
+    assert raw[0] <= scaled[0] < 0.7 * scaled[1] and raw[1] < scaled[1]
+    np.testing.assert_allclose(scaled[2:], raw[2:], rtol=0.01)
+    xs = ys = np.linspace(0.0, 79.0, 17)
+    grid_points_ = np.column_stack([np.tile(xs, ys.size), np.repeat(ys, xs.size)])
+    np.testing.assert_allclose(
+        grid_distance(coverage, xs, ys, near).ravel(),
+        row_distance(coverage, grid_points_, near),
+    )

@@ -12,7 +12,6 @@ measurement, is in ``docs/tiles.rst`` and ``benchmarks/bench_tiles.py``.
 
 import functools
 import warnings
-from dataclasses import dataclass
 from numbers import Integral, Real
 
 import numpy as np
@@ -20,14 +19,7 @@ from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin, clone
 from sklearn.utils import check_random_state
 from sklearn.utils.validation import check_is_fitted
 
-from rmr_sklearn._base import (
-    PredictsRows,
-    RMRBase,
-    TrainingData,
-    engine_parameters,
-)
-from rmr_sklearn._calibration import held_out_predictions, held_out_references
-from rmr_sklearn._choosing.penalty import penalty_weights_of
+from rmr_sklearn._base import RMRBase, engine_parameters
 from rmr_sklearn._compat import (
     HasMethods,
     Interval,
@@ -35,26 +27,36 @@ from rmr_sklearn._compat import (
     fit_context,
     validate_params,
 )
-from rmr_sklearn._domain import (
-    FAR_OUTSIDE,
-    Domain,
-    OutsideDomainWarning,
-    bounding_box,
-    merge_boxes,
-)
-from rmr_sklearn._engine import sufficient_stats
+from rmr_sklearn._domain import FAR_OUTSIDE, Domain, merge_boxes
 from rmr_sklearn._mapping import (
     MAPPING_DEFAULTS,
     block_sizes,
     bounds_mean_and_scale,
     feature_map_of,
     fitted_mapping,
-    weighted_mean_and_scale,
 )
-from rmr_sklearn._parallel import map_in_threads, single_threaded_blas, thread_count
 from rmr_sklearn._progress import report_step
 from rmr_sklearn._regressor import RMRegressor
 from rmr_sklearn._stats import gram_bytes
+from rmr_sklearn._tile_rows import (
+    Tile,
+    TileBuild,
+    TilePlan,
+    TileRows,
+    TileStream,
+    add_tile_stats,
+    batch_rows,
+    batch_tiles,
+    bottom_rows,
+    chunk_tile_stats,
+    counts_within,
+    offsets,
+    positive_rows,
+    rows_stats,
+    sample_data,
+    target_columns,
+)
+from rmr_sklearn._tiled_blend import BlendsTiles
 from rmr_sklearn._tiling import Tiling
 
 __all__ = ["TILE_COMPONENTS", "TiledRMR"]
@@ -84,217 +86,7 @@ _PROBE_TILES = 3
 _MAX_TILED_COLUMNS = 3
 
 
-@dataclass
-class _Tile:
-    """What a batch brings to a tile: its support, the batch's rows of
-    positive weight there (their positions in the batch, for numpy data;
-    None for dask, whose rows are found chunk by chunk), how many, their
-    total weight and box, and the stream positions of the ``sample_size``
-    of them whose hash of their position is smallest (the sample a tile's
-    choices are made on: the same for numpy and dask data)."""
-
-    index: tuple
-    support: np.ndarray
-    rows: np.ndarray | None
-    n_rows: int
-    sum_w: float
-    box: np.ndarray
-    sample: np.ndarray
-
-
-@dataclass
-class _Rows:
-    """Numpy rows of a tile (of positive weight), with their positions in
-    the stream (increasing)."""
-
-    X: np.ndarray
-    Y: np.ndarray
-    sample_weight: np.ndarray
-    positions: np.ndarray
-
-    @classmethod
-    def none(cls, n_features, n_targets, dtype):
-        return cls(
-            np.empty((0, n_features), dtype),
-            np.empty((0, n_targets)),
-            np.empty(0),
-            np.empty(0, dtype=np.int64),
-        )
-
-    @property
-    def n_rows(self):
-        return self.positions.size
-
-    @property
-    def sum_w(self):
-        return float(self.sample_weight.sum())
-
-    @property
-    def box(self):
-        return bounding_box(self.X)
-
-    def joined(self, other):
-        """These rows, then ``other``'s (later in the stream)."""
-        return _Rows(
-            np.concatenate([self.X, other.X.astype(self.X.dtype, copy=False)]),
-            np.concatenate([self.Y, other.Y]),
-            np.concatenate([self.sample_weight, other.sample_weight]),
-            np.concatenate([self.positions, other.positions]),
-        )
-
-    def at(self, positions):
-        """The rows at stream ``positions`` (some of these rows')."""
-        local = np.searchsorted(self.positions, positions)
-        return _Rows(self.X[local], self.Y[local], self.sample_weight[local], positions)
-
-
-@dataclass
-class _Build:
-    """A tile built (again) from its rows: all its rows so far as one tile
-    (``tile``), those known in numpy (``rows``: all, or for a dask batch of
-    many rows the kept ones and the batch's sample), the rows whose
-    statistics are summed in numpy (``summed``; the rest of the batch's are
-    summed chunk by chunk), its seed, and what the batch alone brings."""
-
-    tile: _Tile
-    rows: _Rows
-    summed: _Rows
-    seed: int
-    batch: _Tile
-    single_target: bool
-
-
-@dataclass
-class _Plan:
-    """A built tile's features, mapping, references, sample and the
-    statistics of its ``summed`` rows (None when there are none)."""
-
-    build: _Build
-    n_components: object
-    mapping: object
-    references: tuple
-    sample: TrainingData
-    stats: object
-
-
-@dataclass
-class _Stream:
-    """What continuing the fit needs beyond the tiles' models: the rows seen
-    (positions of the next batch start there), the seeds of the row hash,
-    of each tile and of the coarse model, the "auto" weight scale once fixed,
-    and each tile's kept rows while it is short of rows for its full
-    features (None once it continues from its statistics)."""
-
-    n_seen: int
-    hash_seed: int
-    seeds: np.ndarray
-    weight_scale: object
-    kept: list
-
-
-def _n_targets(data):
-    """Columns of the targets of validated numpy or dask training data."""
-    if not data.is_dask:
-        return data.Y.shape[1]
-    return 1 if data.Y.ndim == 1 else data.Y.shape[1]
-
-
-def _positive_rows(data):
-    """Rows of positive weight (a cheap reduction for dask data)."""
-    if not data.is_dask:
-        return np.count_nonzero(data.sample_weight)
-    if data.sample_weight is None:
-        return data.n_samples
-    return int((data.sample_weight > 0).sum().compute())
-
-
-def _offsets(stats):
-    return stats.y_offset, stats.s_offset
-
-
-def _tiles_of_rows(tiling, seed, size, X, sample_weight, start):
-    """Each tile that rows X of positive weight touch (the first row at
-    stream position ``start``): ``(rows, n_rows, sum_w, box, sample)`` as
-    :class:`_Tile` has them."""
-    found = {}
-    for index, rows, _ in tiling.tiles_of(X):
-        rows = rows[sample_weight[rows] > 0]
-        if rows.size:
-            found[index] = (
-                rows,
-                rows.size,
-                float(sample_weight[rows].sum()),
-                bounding_box(X[rows]),
-                _bottom_rows(start + rows, seed, size),
-            )
-    return found
-
-
-def _chunk_tiles(found, offset, X, Y, sample_weight, start):
-    """A dask chunk's tiles (their rows' positions stay on the worker)."""
-    return {
-        index: (None, *summary[1:])
-        for index, summary in found(X, sample_weight, offset + start).items()
-    }
-
-
-def _merge_tiles(seed, size, left, right):
-    """Two chunks' tiles as one: counts and weights added, boxes merged,
-    the samples' hash-smallest kept (those of all the rows)."""
-    merged = dict(left)
-    for index, (_, n_rows, sum_w, box, sample) in right.items():
-        if index in merged:
-            _, n_left, w_left, box_left, sample_left = merged[index]
-            positions = np.sort(np.concatenate([sample_left, sample]))
-            merged[index] = (
-                None,
-                n_left + n_rows,
-                w_left + sum_w,
-                merge_boxes(box_left, box),
-                _bottom_rows(positions, seed, size),
-            )
-        else:
-            merged[index] = (None, n_rows, sum_w, box, sample)
-    return merged
-
-
-def _rows_stats(X, Y, sample_weight, request, engine):
-    """The statistics of numpy rows under ``request``, ``(feature_map,
-    y_offset, s_offset)``."""
-    feature_map, y_offset, s_offset = request
-    (stats,) = sufficient_stats(
-        feature_map,
-        X,
-        Y,
-        sample_weight,
-        y_offset=y_offset,
-        s_offset=s_offset,
-        **engine,
-    )
-    return stats
-
-
-def _chunk_tile_stats(tiling, wanted, engine, X, Y, sample_weight, start):
-    """A dask chunk's statistics in each tile of ``wanted`` its rows of
-    positive weight touch."""
-    parts = {}
-    for index, rows, _ in tiling.tiles_of(X):
-        rows = rows[sample_weight[rows] > 0]
-        if index in wanted and rows.size:
-            parts[index] = _rows_stats(
-                X[rows], Y[rows], sample_weight[rows], wanted[index], engine
-            )
-    return parts
-
-
-def _add_tile_stats(left, right):
-    merged = dict(left)
-    for index, stats in right.items():
-        merged[index] = merged[index] + stats if index in merged else stats
-    return merged
-
-
-class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
+class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
     """Random Mapping Regression on overlapping tiles, blended without seams.
 
     The bounding box of the training coordinates is cut into tiles; each tile
@@ -535,7 +327,7 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
                 n_features,
                 (occupied / n_tiles) ** (1 / max(1, np.count_nonzero(extent))),
             )
-            return Tiling.over(box, _counts_within(width, side, n_tiles), self.overlap)
+            return Tiling.over(box, counts_within(width, side, n_tiles), self.overlap)
         side = np.broadcast_to(
             np.asarray(self.tile_size, dtype=np.float64), width.shape
         )
@@ -566,7 +358,7 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
         params = self._fit_mapping_parameters()
         rng = check_random_state(params["random_state"])
         domain = self._domain_for(data)
-        n_rows = int(round(_positive_rows(data)))
+        n_rows = int(round(positive_rows(data)))
         tiling = self._tiling_for(
             self._tiling_box(estimator, data),
             data.box,
@@ -580,47 +372,9 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
         self.tiles_ = [None] * tiling.n_tiles
         self.coarse_ = None
         self._domain = domain
-        self._target_shape_ = (data.single_target, _n_targets(data))
-        none = _Rows.none(self.n_features_in_, _n_targets(data), data.X.dtype)
-        self._stream = _Stream(0, hash_seed, seeds, "auto", [none] * tiling.n_tiles)
-
-    def _batch_tiles(self, data, sample_size):
-        """The tiles the batch's weighted rows touch (see :class:`_Tile`)."""
-        tiling, stream = self.tiling_, self._stream
-        found = functools.partial(_tiles_of_rows, tiling, stream.hash_seed, sample_size)
-        if not data.is_dask:
-            summaries = found(data.X, data.sample_weight, stream.n_seen)
-        else:
-            from rmr_sklearn._dask import dask_reduce
-
-            summaries = dask_reduce(
-                data.X,
-                data.Y,
-                data.sample_weight,
-                self._chunk_validator(),
-                functools.partial(_chunk_tiles, found, stream.n_seen),
-                functools.partial(_merge_tiles, stream.hash_seed, sample_size),
-            )
-        return [
-            _Tile(index, tiling.support(index), *summary)
-            for index, summary in sorted(summaries.items())
-        ]
-
-    def _batch_rows(self, data, tiles):
-        """The batch's rows of ``tiles`` known in numpy: all of them for
-        numpy data; for dask, each tile's sample (all its rows when they
-        are few), fetched in one computation."""
-        offset = self._stream.n_seen
-        if not data.is_dask:
-            return {
-                tile.index: _Rows(*data.rows(tile.rows), offset + tile.rows)
-                for tile in tiles
-            }
-        if not tiles:
-            return {}
-        positions = np.unique(np.concatenate([tile.sample for tile in tiles]))
-        rows = _Rows(*data.rows(positions - offset), positions)
-        return {tile.index: rows.at(tile.sample) for tile in tiles}
+        self._target_shape_ = (data.single_target, target_columns(data))
+        none = TileRows.none(self.n_features_in_, target_columns(data), data.X.dtype)
+        self._stream = TileStream(0, hash_seed, seeds, "auto", [none] * tiling.n_tiles)
 
     def _batch_stats(self, data, requests):
         """The statistics of the batch's rows in each tile of ``requests``
@@ -631,7 +385,7 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
         engine = self._engine_parameters()
         if not data.is_dask:
             stats = self._in_parallel(
-                _rows_stats,
+                rows_stats,
                 [(*data.rows(tile.rows), rest, engine) for tile, *rest in requests],
             )
             return {
@@ -649,8 +403,8 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
             data.Y,
             data.sample_weight,
             self._chunk_validator(),
-            functools.partial(_chunk_tile_stats, self.tiling_, wanted, engine),
-            _add_tile_stats,
+            functools.partial(chunk_tile_stats, self.tiling_, wanted, engine),
+            add_tile_stats,
         )
 
     def _tile_parameters(self, estimator, tile, seed):
@@ -697,7 +451,7 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
             full = full or params["n_components"] == estimator.n_components
             scales.append(
                 self._weight_scale_for(
-                    _sample_data(build),
+                    sample_data(build),
                     params,
                     estimator.fit_intercept,
                     fits_served=len(builds),
@@ -717,7 +471,7 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
         params = self._tile_parameters(estimator, build.tile, build.seed)
         if params is None:
             return None
-        sample = _sample_data(build)
+        sample = sample_data(build)
         if weight_scale == "auto":
             weight_scale = self._weight_scale_for(
                 sample, params, estimator.fit_intercept
@@ -726,14 +480,16 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
         references = self._references(sample, mapping)
         summed, stats = build.summed, None
         if summed.n_rows:
-            stats = _rows_stats(
+            stats = rows_stats(
                 summed.X,
                 summed.Y,
                 summed.sample_weight,
                 (feature_map_of(mapping), *references),
                 self._engine_parameters(),
             )
-        return _Plan(build, params["n_components"], mapping, references, sample, stats)
+        return TilePlan(
+            build, params["n_components"], mapping, references, sample, stats
+        )
 
     def _tile_model(self, estimator, plan, batch_stats, single_target):
         """The tile's RMRegressor, solved from its statistics through the
@@ -770,29 +526,31 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
         sample_size = _SAMPLE_ROWS_PER_FEATURE * sum(
             block_sizes(estimator.n_components)
         )
-        tiles = self._batch_tiles(data, sample_size)
+        tiles = batch_tiles(
+            self.tiling_, self._stream, data, sample_size, self._chunk_validator()
+        )
         building = [t for t in tiles if stream.kept[flat[t.index]] is not None]
         continuing = [t for t in tiles if stream.kept[flat[t.index]] is None]
-        fetched = self._batch_rows(data, building)
+        fetched = batch_rows(self._stream.n_seen, data, building)
         builds = []
         for tile in building:
             k = flat[tile.index]
             kept = stream.kept[k]
             rows = kept.joined(fetched[tile.index])
-            whole = _Tile(
+            whole = Tile(
                 tile.index,
                 tile.support,
                 None,
                 kept.n_rows + tile.n_rows,
                 kept.sum_w + tile.sum_w,
                 tile.box if not kept.n_rows else merge_boxes(kept.box, tile.box),
-                _bottom_rows(rows.positions, stream.hash_seed, sample_size),
+                bottom_rows(rows.positions, stream.hash_seed, sample_size),
             )
             # The batch's rows are all known unless a dask tile has more
             # than its sample: those are summed chunk by chunk.
             known = fetched[tile.index].n_rows == tile.n_rows
             builds.append(
-                _Build(
+                TileBuild(
                     whole,
                     rows,
                     rows if known else kept,
@@ -808,7 +566,7 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
             [(estimator, build, weight_scale) for build in builds],
         )
         requests = [
-            (tile, feature_map_of(model.mapping_), *_offsets(model.stats_))
+            (tile, feature_map_of(model.mapping_), *offsets(model.stats_))
             for tile in continuing
             for model in [self.tiles_[flat[tile.index]]]
         ]
@@ -880,18 +638,6 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
 
     def _flat_indices(self):
         return {index: k for k, index in enumerate(self.tiling_.indices())}
-
-    def _in_parallel(self, function, arguments):
-        """``function(*args)`` for each of ``arguments``, tiles on threads,
-        BLAS on one thread in each."""
-        # A tile's matrices are small: BLAS threads cost more than they give
-        # (a 2000 x 2000 Cholesky took 16 times longer on two BLAS threads
-        # than on one, on the busy 2 cores; the DEM's 64 tiles fitted in 9.7 s
-        # instead of 44 s), so
-        # BLAS has one thread even when the tiles run one after another.
-        n_threads = thread_count(self.n_jobs, len(arguments))
-        with single_threaded_blas():
-            return map_in_threads(lambda args: function(*args), arguments, n_threads)
 
     # -- public API -----------------------------------------------------------
 
@@ -974,11 +720,10 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
         """The training domain with a batch that continues the fit, or the
         error that it cannot; a warning for rows outside the tiling."""
         single_target, n_targets = self._target_shape_
-        if (data.single_target, _n_targets(data)) != (single_target, n_targets):
+        if (data.single_target, target_columns(data)) != (single_target, n_targets):
             fitted = "1-d y" if single_target else f"y of {n_targets} columns"
-            given = (
-                "1-d y" if data.single_target else f"y of {_n_targets(data)} columns"
-            )
+            columns = target_columns(data)
+            given = "1-d y" if data.single_target else f"y of {columns} columns"
             raise ValueError(
                 f"This TiledRMR was fitted with {fitted} but partial_fit got "
                 f"{given}; pass y of the same shape as in the first fit."
@@ -1038,258 +783,3 @@ class TiledRMR(PredictsRows, RMRBase, MultiOutputMixin, RegressorMixin, BaseEsti
         # cannot continue a compact model.
         self._stream = None
         return self
-
-    # -- what prediction needs (PredictsRows) -------------------------------
-
-    def _target_shape(self):
-        return self._target_shape_
-
-    def _training_domain(self):
-        return self._domain
-
-    def _models(self):
-        """Each tile's model, the coarse one for those without their own."""
-        return [self.coarse_ if model is None else model for model in self.tiles_]
-
-    def _row_predictors(self, return_std):
-        def predict_mean(X):
-            return self._blend(X, return_std=False)[0]
-
-        def predict_std(X):
-            return np.sqrt(self._blend(X, return_std=True)[1])
-
-        return predict_mean, predict_std if return_std else None
-
-    def _blend(self, X, *, return_std):
-        """``Σ_t w_t f_t`` at validated rows, (n, T), and with ``return_std``
-        the blended predictive variance ``Σ_t w_t σ_t²``."""
-        _, n_targets = self._target_shape_
-        mean = np.zeros((X.shape[0], n_targets))
-        variance = np.zeros_like(mean) if return_std else None
-        per_tile = [
-            (model, rows, w)
-            for model, (_, rows, w) in zip(
-                self._models(), self._all_tiles(X), strict=True
-            )
-            if rows.size
-        ]
-        with warnings.catch_warnings():
-            # The tiles' models predict near their edges, inside the domain.
-            warnings.simplefilter("ignore", OutsideDomainWarning)
-            results = self._in_parallel(
-                _predict_tile,
-                [(model, X[rows], return_std) for model, rows, _ in per_tile],
-            )
-        for (_, rows, w), (tile_mean, tile_std) in zip(per_tile, results, strict=True):
-            mean[rows] += w[:, None] * tile_mean
-            if return_std:
-                variance[rows] += w[:, None] * tile_std**2
-        return mean.astype(X.dtype, copy=False), variance
-
-    def _all_tiles(self, X):
-        """``(index, rows, weights)`` of every tile, rows possibly none."""
-        found = {index: (rows, w) for index, rows, w in self.tiling_.tiles_of(X)}
-        empty = (np.empty(0, dtype=np.intp), np.empty(0))
-        return [(index, *found.get(index, empty)) for index in self.tiling_.indices()]
-
-    def _grid_values(self, xs, ys, return_std):
-        _, n_targets = self._target_shape_
-        grid = np.zeros((n_targets, ys.size, xs.size))
-        variance = np.zeros_like(grid) if return_std else None
-        wx = self.tiling_.axis_weights(0, xs)
-        wy = self.tiling_.axis_weights(1, ys)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", OutsideDomainWarning)
-            for model, (i, j) in zip(
-                self._models(), self.tiling_.indices(), strict=True
-            ):
-                columns, rows = (
-                    np.flatnonzero(wx[:, i] > 0),
-                    np.flatnonzero(wy[:, j] > 0),
-                )
-                if not columns.size or not rows.size:
-                    continue
-                values = model.predict_grid(
-                    xs[columns], ys[rows], return_std=return_std
-                )
-                values = values if return_std else (values, None)
-                weight = wy[rows, j][:, None] * wx[columns, i][None, :]
-                block = np.ix_(np.arange(n_targets), rows, columns)
-                grid[block] += weight * values[0].reshape(
-                    n_targets, rows.size, columns.size
-                )
-                if return_std:
-                    variance[block] += (
-                        weight
-                        * values[1].reshape(n_targets, rows.size, columns.size) ** 2
-                    )
-        return grid, None if variance is None else np.sqrt(variance)
-
-    # -- calibration (CalibratesPredictions) ---------------------------------
-
-    def _uncertainty_calibration(self):
-        return self.__dict__.get("_calibration")
-
-    def _set_uncertainty_calibration(self, calibration):
-        self._calibration = calibration
-
-    def _held_out_predictions(self, data, plan, rows):
-        """Each held-out set's tiled model at its rows, as :meth:`predict`
-        blends the tiles' models: every model (a tile's, or the coarse one
-        for the tiles without) sums the statistics of its training rows per
-        group of ``plan`` in one labelled pass, and solves each held-out
-        set's model from its totals minus the groups the set leaves out,
-        with its own penalty; the posterior variances are blended likewise."""
-        # The tiled fit holds its rows in memory; so does its calibration.
-        X, Y, weight = data.rows(slice(None))
-        # A compact model has no statistics: no posterior (stats_ says why).
-        with_posterior = all(
-            hasattr(model, "stats_")
-            for model in (*self.tiles_, self.coarse_)
-            if model is not None
-        )
-        per_set = [self._all_tiles(X_set) for X_set in rows]
-        jobs, served = [], []
-        supports = {
-            index: tile_rows for index, tile_rows, _ in self.tiling_.tiles_of(X)
-        }
-        for t, (index, model) in enumerate(
-            zip(self.tiling_.indices(), self.tiles_, strict=True)
-        ):
-            at = [tiles[t][1] for tiles in per_set]
-            if model is not None and any(r.size for r in at):
-                served.append((t,))
-                jobs.append((model, supports[index], at))
-        # The coarse model, at the rows of every tile without a model.
-        coarse_tiles = [t for t, model in enumerate(self.tiles_) if model is None]
-        if coarse_tiles:
-            at = [
-                np.unique(np.concatenate([tiles[t][1] for t in coarse_tiles]))
-                for tiles in per_set
-            ]
-            served.append(tuple(coarse_tiles))
-            jobs.append((self.coarse_, slice(None), at))
-        results = self._in_parallel(
-            _held_out_of_model,
-            [
-                (
-                    model,
-                    (X[train], Y[train], weight[train], plan.labels[train]),
-                    plan,
-                    [X_set[r] for X_set, r in zip(rows, at, strict=True)],
-                    with_posterior,
-                    self._engine_parameters(),
-                )
-                for model, train, at in jobs
-            ],
-        )
-        _, n_targets = self._target_shape_
-        means = [np.zeros((len(X_set), n_targets)) for X_set in rows]
-        variances = [np.zeros_like(mean) for mean in means]
-        for tiles, (_, _, at), (predictions, stds) in zip(
-            served, jobs, results, strict=True
-        ):
-            for k, tiles_of_set in enumerate(per_set):
-                for t in tiles:
-                    _, tile_rows, w = tiles_of_set[t]
-                    position = np.searchsorted(at[k], tile_rows)
-                    means[k][tile_rows] += w[:, None] * predictions[k][position]
-                    if with_posterior:
-                        variances[k][tile_rows] += w[:, None] * stds[k][position] ** 2
-        return means, [np.sqrt(v) for v in variances] if with_posterior else None
-
-
-def _counts_within(width, side, n_tiles):
-    """Tiles per column of sides about ``side`` whose number is at most
-    ``n_tiles`` (the coefficient budget): the floor of each count, then one
-    more along the column of the longest tiles while the budget allows."""
-    counts = np.array(
-        [max(1, int(w // s)) if w > 0 else 1 for w, s in zip(width, side, strict=True)]
-    )
-    while np.prod(counts) > max(n_tiles, 1):
-        # Scattered data covers less of the box than its occupied cells say.
-        counts[int(np.argmax(counts))] -= 1
-    while True:
-        longest = int(np.argmax(np.where(width > 0, width / counts, 0.0)))
-        grown = counts.copy()
-        grown[longest] += 1
-        if width[longest] <= 0 or np.prod(grown) > n_tiles:
-            return [int(c) for c in counts]
-        counts = grown
-
-
-def _held_out_of_model(model, training, plan, rows, with_posterior, engine):
-    """``(predictions, stds)`` of each held-out set's model of a fitted
-    RMRegressor at its rows ``rows``: its training rows ``training``,
-    ``(X, Y, sample_weight, labels)``, summed per group of ``plan`` under
-    its mapping, and each set's model solved from them with its penalty
-    (see :func:`~rmr_sklearn._calibration.held_out_predictions`)."""
-    X, Y, sample_weight, labels = training
-    feature_map = feature_map_of(model.mapping_)
-    y_offset, s_offset = held_out_references(
-        model.solver,
-        model.stats_ if with_posterior else None,
-        model.intercept_,
-        feature_map.n_components,
-        plan,
-    )
-    group_stats = sufficient_stats(
-        feature_map,
-        X,
-        Y,
-        sample_weight,
-        labels,
-        y_offset=y_offset,
-        s_offset=s_offset,
-        n_groups=plan.n_groups,
-        **engine,
-    )
-    settings = {
-        "alpha": model.alpha_,
-        "solver": model.solver,
-        "fit_intercept": model.fit_intercept,
-        "penalty_weights": penalty_weights_of(model.get_params(deep=False)),
-    }
-    return held_out_predictions(
-        feature_map, group_stats, plan, rows, settings, with_posterior
-    )
-
-
-def _predict_tile(model, X, return_std):
-    """A tile's (mean, std) at its rows, each (n, T)."""
-    result = model.predict(X, return_std=return_std)
-    mean, std = result if return_std else (result, None)
-    mean = mean.reshape(X.shape[0], -1)
-    return mean, None if std is None else std.reshape(X.shape[0], -1)
-
-
-def _sample_data(build):
-    """The training data of a built tile's sample, with its moments; its
-    weight is the tile's (weights count as repeated rows, as everywhere)."""
-    rows = build.rows.at(build.tile.sample)
-    sample = TrainingData(
-        rows.X, rows.Y, rows.sample_weight, build.single_target, is_dask=False
-    )
-    sample.x_mean, sample.x_scale = weighted_mean_and_scale(rows.X, rows.sample_weight)
-    sample.y_mean = np.average(rows.Y, axis=0, weights=rows.sample_weight)
-    sample.sum_w = build.tile.sum_w
-    sample.box = bounding_box(rows.X)
-    return sample
-
-
-def _bottom_rows(rows, seed, size):
-    """The ``size`` rows of ``rows`` whose hash of their position is smallest
-    (all of them when they are fewer): a sample that does not depend on how
-    the rows are chunked."""
-    if rows.size <= size:
-        return rows
-    return np.sort(rows[np.argsort(_row_hash(rows, seed), kind="stable")[:size]])
-
-
-def _row_hash(rows, seed):
-    """A seeded hash of row positions (splitmix64)."""
-    with np.errstate(over="ignore"):
-        z = rows.astype(np.uint64) + np.uint64(seed) * np.uint64(0x9E3779B97F4A7C15)
-        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-        return z ^ (z >> np.uint64(31))

@@ -391,7 +391,7 @@ def test_tiled_dask_tiles_are_summed_on_the_workers(client, data):
         _tiled().fit(*_as_dask(X, Y[:, 0]))
     names = {str(task["key"]) for task in tasks.data}
     assert any("_chunk_stats" in name for name in names)
-    assert any("_add_tile_stats" in name for name in names)
+    assert any("add_tile_stats" in name for name in names)
 
 
 @pytest.mark.filterwarnings("error:This partial_fit batch has rows outside")

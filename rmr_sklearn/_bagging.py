@@ -1,5 +1,6 @@
 """BaggedRMR: the paper's split-and-average parallel training, and a pooled mode."""
 
+import functools
 from contextlib import nullcontext
 from numbers import Integral
 
@@ -29,6 +30,11 @@ from rmr_sklearn._engine import sufficient_stats
 from rmr_sklearn._mapping import MAPPING_DEFAULTS, feature_map_of
 from rmr_sklearn._parallel import single_threaded_blas, thread_count
 from rmr_sklearn._regressor import RMRegressor, average_of, keeps_stats
+from rmr_sklearn._row_split import (
+    distinct_hashes,
+    subset_labels,
+    weighted_row_hashes,
+)
 from rmr_sklearn._sgd import check_sgd_input
 
 __all__ = ["BaggedRMR"]
@@ -45,13 +51,16 @@ _AVERAGE_HAS_NO_STATS = (
 # RMRegressor.fit accepts.
 _MIN_ROWS_PER_SOLVE = 2
 
+# What the split counts: a weight counts as repeated rows.
+_DISTINCT = "distinct training rows of positive weight (copies of a row count once)"
 
-def split_rows(n_samples, n_subsets, seed):
-    """Split ``range(n_samples)`` at random into ``n_subsets`` disjoint subsets
-    whose sizes differ by at most one; each subset is sorted, so a member reads
-    its rows in data order."""
-    order = np.random.RandomState(seed).permutation(n_samples)
-    return [np.sort(part) for part in np.array_split(order, n_subsets)]
+
+def subsets_of(labels, n_subsets):
+    """The rows of each subset of ``labels``, one sorted index array each,
+    so that a member reads its rows in data order."""
+    order = np.argsort(labels, kind="stable")
+    bounds = np.searchsorted(labels[order], np.arange(n_subsets + 1))
+    return [order[bounds[k] : bounds[k + 1]] for k in range(n_subsets)]
 
 
 def member_stats(feature_map, X, Y, sample_weight, references, engine, limit_blas):
@@ -88,9 +97,12 @@ class BaggedRMR(
 
     The training rows are split at random into ``n_estimators`` disjoint,
     near-equal subsets and each member fits the estimator's ridge model on its
-    own subset, in parallel. All members share one random mapping (drawn once,
-    its standardisation learned from all training rows), so their models live
-    in the same feature space and combine into a single model:
+    own subset, in parallel. A row's subset follows from a seeded hash of its
+    values (x, y), not from its position, so copies of a row go to the same
+    member and a sample weight of k is k copies of a row (scikit-learn's
+    convention), with the same members. All members share one random mapping
+    (drawn once, its standardisation learned from all training rows), so their
+    models live in the same feature space and combine into a single model:
 
     - ``combine="average"``: each member solves its own subset and the
       coefficients are averaged, the parallel training of Liu et al. [1]_;
@@ -122,8 +134,8 @@ class BaggedRMR(
         context, -1 means all cores.
     random_state : int, RandomState instance or None, default=None
         Seeds the shared mapping (an int draws the same mapping as
-        ``RMRegressor(random_state=...)``), the split of the rows and the
-        members' seeds.
+        ``RMRegressor(random_state=...)``), the hash that splits the rows and
+        the members' seeds.
     verbose : int, default=0
         Verbosity of the joblib parallel loop.
 
@@ -147,8 +159,9 @@ class BaggedRMR(
             (n_estimators, n_targets)
         Each member's own intercept; only with ``combine="average"``.
     estimators_samples_ : list of ndarray
-        The indices of the training rows each member saw, regenerated from the
-        split's seed (the model does not store them).
+        The indices of the training rows each member saw, one sorted array
+        each, from the member of each row that the model keeps (one byte per
+        training row up to 256 members, two up to 65,536).
     n_features_in_ : int
         Number of features seen during ``fit``.
     feature_names_in_ : ndarray of shape (n_features,)
@@ -170,9 +183,22 @@ class BaggedRMR(
     shrunk towards the mean, so prefer few members or ``combine="pooled"``,
     whose result does not depend on ``n_estimators`` beyond rounding.
 
+    The split deals out the distinct rows of positive weight: sorted by a
+    seeded 64-bit hash of their values, they are cut into ``n_estimators``
+    contiguous blocks whose numbers of distinct rows differ by at most one
+    (so no member is empty); the copies of a row go together, rows
+    of zero weight with the block their hash falls in, where they change
+    nothing. Weighted and repeated rows therefore give the same members, and
+    a weight of zero is the row's removal: with closed-form members, the
+    same model up to rounding. Members' sizes in rows, or in weight, can
+    differ where rows repeat or weights vary; the average is the plain mean
+    of their coefficients, as in the paper.
+
     Dask arrays are accepted by ``fit`` (install ``rmr_sklearn[dask]``): the
-    members' statistics are then computed as dask tasks over X's chunks and
-    tree-summed; only M x M statistics reach the client.
+    rows' hashes are computed on the workers chunk by chunk (8 bytes a row
+    reach the client; the split equals the numpy one), the members'
+    statistics as dask tasks over X's chunks and tree-summed; only M x M
+    statistics reach the client.
 
     References
     ----------
@@ -263,32 +289,43 @@ class BaggedRMR(
         validate_params(estimator)
         return estimator
 
-    def _check_member_rows(self, n_samples):
-        if self.n_estimators > n_samples:
+    def _check_member_rows(self, n_distinct):
+        """Every member must get rows of positive weight (two distinct ones,
+        to solve its own subset)."""
+        if self.n_estimators > n_distinct:
             raise ValueError(
                 f"n_estimators={self.n_estimators} members cannot get disjoint, "
-                f"non-empty subsets of {n_samples} training rows. Use at most "
-                f"n_estimators={n_samples}."
+                f"non-empty subsets of {n_distinct} training rows: the split deals "
+                f"out {_DISTINCT}. Use at most n_estimators={max(n_distinct, 1)}."
             )
         needed = _MIN_ROWS_PER_SOLVE * self.n_estimators
-        if self.combine == "average" and n_samples < needed:
+        if self.combine == "average" and n_distinct < needed:
             raise ValueError(
                 f"With combine='average' each member solves its own subset and "
-                f"needs at least {_MIN_ROWS_PER_SOLVE} rows, but {n_samples} rows "
-                f"split into n_estimators={self.n_estimators} subsets give fewer. "
-                f"Use at most n_estimators={n_samples // _MIN_ROWS_PER_SOLVE}, or "
+                f"needs at least {_MIN_ROWS_PER_SOLVE} rows, but {n_distinct} "
+                f"{_DISTINCT} split into n_estimators={self.n_estimators} subsets "
+                f"give fewer. Use at most "
+                f"n_estimators={n_distinct // _MIN_ROWS_PER_SOLVE}, or "
                 "combine='pooled'."
             )
 
-    def _check_member_weights(self, member_weight_sums):
-        """Average members must each have some positive sample weight."""
-        empty = np.flatnonzero(np.asarray(member_weight_sums) <= 0)
-        if self.combine == "average" and empty.size:
-            raise ValueError(
-                f"With combine='average' each member solves its own subset, but "
-                f"the rows of member(s) {empty.tolist()} all have zero sample "
-                "weight. Use fewer n_estimators, or combine='pooled'."
+    def _split(self, data, seed):
+        """The member of each training row, from a hash of its values seeded
+        by ``seed`` (see :mod:`rmr_sklearn._row_split`), after checking that
+        every member gets enough rows; for dask, the hashes are computed on
+        the workers, chunk by chunk."""
+        row_values = functools.partial(weighted_row_hashes, seed)
+        if data.is_dask:
+            from rmr_sklearn._dask import dask_row_values
+
+            hashes, positive = dask_row_values(
+                data.X, data.Y, data.sample_weight, self._chunk_validator(), row_values
             )
+        else:
+            hashes, positive = row_values(data.X, data.Y, data.sample_weight)
+        distinct = distinct_hashes(hashes, positive)
+        self._check_member_rows(len(distinct))
+        return subset_labels(hashes, distinct, self.n_estimators)
 
     def _thread_budget(self):
         """(members run at once, engine threads per member): at most n_jobs
@@ -335,24 +372,22 @@ class BaggedRMR(
             total.iadd(part)
         return total
 
-    def _averaged_members(self, estimator, mapping, data, subsets, seeds, domain):
-        """The members, each fitted on its own subset through RMRegressor's
-        hook (for dask, from one labelled pass)."""
+    def _averaged_members(self, estimator, mapping, data, labels, seeds, domain):
+        """The members, each fitted on its own subset (rows ``labels``)
+        through RMRegressor's hook (for dask, from one labelled pass)."""
         members = self._members(estimator, seeds, self._thread_budget()[1])
         if not data.is_dask:
             return self._in_parallel(
                 fit_member,
                 (
                     (member, mapping, _member_rows(data, rows), domain)
-                    for member, rows in zip(members, subsets, strict=True)
+                    for member, rows in zip(
+                        members, subsets_of(labels, len(members)), strict=True
+                    )
                 ),
             )
-        labels = np.empty(data.n_samples, dtype=np.intp)
-        for member, rows in enumerate(subsets):
-            labels[rows] = member
         references = self._references(data, mapping)
-        stats = self._stats(mapping, data, *references, labels, n_groups=len(subsets))
-        self._check_member_weights([part.sum_w for part in stats])
+        stats = self._stats(mapping, data, *references, labels, n_groups=len(members))
         return [
             member.fit_mapped(
                 mapping, part, domain=domain, single_target=data.single_target
@@ -374,7 +409,8 @@ class BaggedRMR(
             Target values.
         sample_weight : array-like of shape (n_samples,), default=None
             Non-negative weights of the samples; each member gets its own rows'
-            weights, and the shared standardisation is weighted. With metadata
+            weights, and the shared standardisation is weighted. A weight
+            counts as repeated rows: the split does not depend on it. With metadata
             routing enabled, passed only if the estimator requests it
             (``RMRegressor().set_fit_request(sample_weight=True)``).
 
@@ -394,14 +430,9 @@ class BaggedRMR(
         params = self._fit_mapping_parameters()
         rng = check_random_state(self.random_state)
         data = self._validate_training(X, y, sample_weight, reset=True)
-        self._check_member_rows(data.n_samples)
         split_seed = int(rng.randint(_MAX_SEED))
         member_seeds = rng.randint(_MAX_SEED, size=self.n_estimators)
-        subsets = split_rows(data.n_samples, self.n_estimators, split_seed)
-        if not data.is_dask:
-            self._check_member_weights(
-                [data.sample_weight[rows].sum() for rows in subsets]
-            )
+        labels = self._split(data, split_seed)
         weight_scale = self._weight_scale_for(
             data,
             params,
@@ -412,7 +443,9 @@ class BaggedRMR(
         for name in ("estimators_coef_", "estimators_intercept_", "estimators_alpha_"):
             self.__dict__.pop(name, None)
         if self.combine == "pooled":
-            total = self._pooled_stats(estimator, mapping, data, subsets)
+            total = self._pooled_stats(
+                estimator, mapping, data, subsets_of(labels, self.n_estimators)
+            )
             rows = {}
             if not data.is_dask:  # for an "auto" alpha by leave-one-out
                 X, y, sample_weight = _member_rows(data, None)
@@ -427,7 +460,7 @@ class BaggedRMR(
             )
         else:
             members = self._averaged_members(
-                estimator, mapping, data, subsets, member_seeds, self._domain_for(data)
+                estimator, mapping, data, labels, member_seeds, self._domain_for(data)
             )
             combined = average_of(members, _AVERAGE_HAS_NO_STATS).set_params(
                 random_state=params["random_state"], n_jobs=estimator.n_jobs
@@ -438,8 +471,7 @@ class BaggedRMR(
             )
             self.estimators_alpha_ = np.array([member.alpha_ for member in members])
         self.estimator_ = combined.compact() if keep_stats is False else combined
-        self._split_seed, self._n_samples_fit = split_seed, data.n_samples
-        self._n_estimators_fit = self.n_estimators
+        self._member_labels, self._n_estimators_fit = labels, self.n_estimators
         return self
 
     # -- delegation to estimator_ (DelegatesToFitted) ------------------------
@@ -463,8 +495,8 @@ class BaggedRMR(
     @property
     def estimators_samples_(self):
         """The training row indices of each member, one sorted array each."""
-        check_is_fitted(self, "_split_seed")
-        return split_rows(self._n_samples_fit, self._n_estimators_fit, self._split_seed)
+        check_is_fitted(self, "_member_labels")
+        return subsets_of(self._member_labels, self._n_estimators_fit)
 
     def get_metadata_routing(self):
         """Get metadata routing of this object.

@@ -6,18 +6,14 @@ and ``parametrize_with_checks`` take them as ``expected_failed_checks`` (a
 dict, or for the latter a function of the estimator), as scikit-learn's own
 test suite does for ``BaggingRegressor`` and ``SGDRegressor``. This is that
 function for rmr_sklearn's estimators; the project's conformance tests use it.
+Only estimators that fit by SGD have one; for the others (BaggedRMR in both
+combinations included) a plain ``check_estimator`` passes.
 """
 
 __all__ = ["expected_failed_checks"]
 
 _SAMPLE_WEIGHT_CHECK = "check_sample_weight_equivalence_on_dense_data"
 
-_AVERAGED = (
-    "Averaging members fitted on random subsets: repeating a row instead of "
-    "weighting it changes the number of rows, hence the split and the members "
-    "(scikit-learn's BaggingRegressor has the same entry); combine='pooled' does "
-    "not depend on the split and passes it."
-)
 _SGD = (
     "SGD visits a weighted row once and a repeated row several times, so the "
     "paths differ (scikit-learn's SGDRegressor has the same entry); the "
@@ -43,21 +39,19 @@ def expected_failed_checks(estimator):
     Examples
     --------
     >>> from sklearn.utils.estimator_checks import check_estimator
-    >>> from rmr_sklearn import BaggedRMR, expected_failed_checks
-    >>> sorted(expected_failed_checks(BaggedRMR()))
-    ['check_sample_weight_equivalence_on_dense_data']
-    >>> expected_failed_checks(BaggedRMR(combine="pooled"))
+    >>> from rmr_sklearn import BaggedRMR, RMRegressor, expected_failed_checks
+    >>> expected_failed_checks(BaggedRMR())
     {}
+    >>> sgd = RMRegressor(solver="sgd")
+    >>> sorted(expected_failed_checks(sgd))
+    ['check_sample_weight_equivalence_on_dense_data']
     >>> check_estimator(  # doctest: +SKIP
-    ...     BaggedRMR(), expected_failed_checks=expected_failed_checks(BaggedRMR())
+    ...     sgd, expected_failed_checks=expected_failed_checks(sgd)
     ... )
     """
     from rmr_sklearn._bagging import BaggedRMR
 
-    failed = {}
     member = estimator.estimator if isinstance(estimator, BaggedRMR) else estimator
     if getattr(member, "solver", None) == "sgd":
-        failed[_SAMPLE_WEIGHT_CHECK] = _SGD
-    if isinstance(estimator, BaggedRMR) and estimator.combine == "average":
-        failed[_SAMPLE_WEIGHT_CHECK] = _AVERAGED
-    return failed
+        return {_SAMPLE_WEIGHT_CHECK: _SGD}
+    return {}

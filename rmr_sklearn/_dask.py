@@ -28,6 +28,7 @@ __all__ = [
     "dask_coverage",
     "dask_moments",
     "dask_predict",
+    "dask_row_values",
     "dask_stats",
     "is_dask_array",
 ]
@@ -137,6 +138,36 @@ def dask_moments(X, y, sample_weight, validate):
     for chunk in chunks[1:]:
         box = merge_boxes(box, chunk[4])
     return DaskMoments(X.shape[0], sum_w, mean, m2 / sum_w, y_mean, box)
+
+
+def _chunk_row_values(validate, row_values, X, y, sample_weight):
+    return row_values(*validate(X, y, sample_weight))
+
+
+def dask_row_values(X, y, sample_weight, validate, row_values):
+    """Per-row values computed where each row chunk lives and gathered on
+    the client: ``row_values(X, Y, sample_weight) -> tuple of arrays of
+    shape (n_rows,)`` for each chunk validated by ``validate`` (the numpy
+    path's checks), the chunks' arrays concatenated in row order. Only those
+    arrays reach the client, never X.
+
+    Returns
+    -------
+    values : tuple of ndarray of shape (n_samples,)
+    """
+    n_chunks = X.numblocks[0]
+    (chunks,) = dask.compute(
+        [
+            dask.delayed(_chunk_row_values)(validate, row_values, x, yc, w)
+            for x, yc, w in zip(
+                _blocks(X, n_chunks),
+                _blocks(y, n_chunks),
+                _blocks(sample_weight, n_chunks),
+                strict=True,
+            )
+        ]
+    )
+    return tuple(np.concatenate(parts) for parts in zip(*chunks, strict=True))
 
 
 def _chunk_stats(validate, chunk_stats, X, y, sample_weight, labels):

@@ -11,6 +11,7 @@ from sklearn.base import clone
 from sklearn.exceptions import UnsetMetadataPassedError
 from sklearn.linear_model import LinearRegression, Ridge
 from sklearn.utils._param_validation import InvalidParameterError
+from sklearn.utils.estimator_checks import check_estimator
 from threadpoolctl import threadpool_info
 
 from rmr_sklearn import BaggedRMR, RMRegressor
@@ -212,14 +213,29 @@ def test_average_members_need_enough_rows_for_a_solve(data):
     assert pooled.coef_.shape == (MEMBER_PARAMS["n_components"],)
 
 
-def test_average_member_without_weight_is_refused(data):
+def test_members_are_dealt_distinct_rows_of_positive_weight(data):
     X, y, _ = data
     sample_weight = np.zeros(20)
     sample_weight[0] = 1.0
-    with pytest.raises(ValueError, match=r"member\(s\) .* all have zero sample weight"):
+    with pytest.raises(
+        ValueError,
+        match="subsets of 1 training rows: the split deals out distinct training "
+        "rows of positive weight .* at most n_estimators=1",
+    ):
         BaggedRMR(_member(), n_estimators=2).fit(
             X[:20], y[:20], sample_weight=sample_weight
         )
+    # Ten copies of three rows are three rows, too few for two solving members.
+    copies = np.tile(np.arange(3), 10)
+    with pytest.raises(ValueError, match="at least 2 rows, but 3 distinct"):
+        BaggedRMR(_member(), n_estimators=2).fit(X[copies], y[copies])
+    pooled = BaggedRMR(_member(), n_estimators=3, combine="pooled", random_state=0)
+    subsets = pooled.fit(X[copies], y[copies]).estimators_samples_
+    assert sorted(sorted(set(copies[rows].tolist())) for rows in subsets) == [
+        [0],
+        [1],
+        [2],
+    ]
 
 
 def test_non_rmr_estimator_is_refused(data):
@@ -317,3 +333,95 @@ def test_members_without_penalty_average_without_warnings(data):
         warnings.simplefilter("error")
         bagged = BaggedRMR(member, n_estimators=3, random_state=0).fit(X, y)
     assert bagged.alpha_ == 0.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("combine", ["average", "pooled"])
+def test_check_estimator_passes_without_expected_failures(combine):
+    # What a user runs: no expected_failed_checks (about 20 s each).
+    check_estimator(BaggedRMR(combine=combine))
+
+
+@pytest.mark.parametrize("member", [_member(), RMRegressor()], ids=["fixed", "auto"])
+def test_weights_are_repeated_rows(data, member):
+    """A weight of k gives the members, and the model, of k copies of the row;
+    with "auto" members the weight scale and the penalties too."""
+    X, y, _ = data
+    X, y = X[:300], y[:300]
+    counts = np.random.RandomState(1).randint(0, 4, size=300)
+    bagged = BaggedRMR(member, n_estimators=3, random_state=0)
+    weighted = clone(bagged).fit(X, y, sample_weight=counts)
+    repeated = clone(bagged).fit(np.repeat(X, counts, axis=0), np.repeat(y, counts))
+    scale = np.abs(weighted.coef_).max()
+    assert_allclose(weighted.coef_, repeated.coef_, rtol=0, atol=1e-9 * scale)
+    assert_allclose(weighted.intercept_, repeated.intercept_, rtol=1e-9)
+    assert_allclose(weighted.estimators_alpha_, repeated.estimators_alpha_, rtol=1e-9)
+    assert weighted.weight_scale_ == pytest.approx(repeated.weight_scale_, rel=1e-9)
+    # Member k of the repeated rows saw the copies of member k's weighted rows.
+    origin = np.repeat(np.arange(300), counts)
+    for rows, copies in zip(
+        weighted.estimators_samples_, repeated.estimators_samples_, strict=True
+    ):
+        assert set(origin[copies]) == set(rows[counts[rows] > 0])
+
+
+def test_zero_weight_is_removal(data):
+    X, y, sample_weight = data
+    removed = BaggedRMR(_member(), n_estimators=4, random_state=0)
+    removed.fit(X[:400], y[:400], sample_weight=sample_weight[:400])
+    zeros = np.concatenate([sample_weight[:400], np.zeros(200)])
+    # The zero-weight rows come first: positions change, members do not.
+    order = np.r_[400:600, 0:400]
+    kept = clone(removed).fit(X[order], y[order], sample_weight=zeros[order])
+    # Equal up to the rounding of sums taken in another order.
+    atol = 1e-9 * np.abs(removed.estimators_coef_).max()
+    assert_allclose(kept.coef_, removed.coef_, rtol=0, atol=atol)
+    assert_allclose(kept.estimators_coef_, removed.estimators_coef_, rtol=0, atol=atol)
+    for rows, removed_rows in zip(
+        kept.estimators_samples_, removed.estimators_samples_, strict=True
+    ):
+        assert_array_equal(np.sort(order[rows[rows >= 200]]), removed_rows)
+
+
+def test_identical_rows_share_a_member_wherever_they_are(data):
+    X, y, _ = data
+    X, y = X[:200].copy(), y[:200].copy()
+    X[:10, 1] = 0.0
+    Xc, yc = np.vstack([X, X[:50]]), np.r_[y, y[:50]]
+    Xc[200:210, 1] = -0.0  # the same value as 0.0
+    shuffled = np.random.RandomState(0).permutation(250)
+    bagged = BaggedRMR(_member(), n_estimators=5, combine="pooled", random_state=0)
+    labels = np.empty(250, dtype=int)
+    for k, rows in enumerate(bagged.fit(Xc, yc).estimators_samples_):
+        labels[rows] = k
+    assert_array_equal(labels[200:], labels[:50])
+    # The split follows the rows' values, not their positions.
+    moved = np.empty(250, dtype=int)
+    for k, rows in enumerate(
+        clone(bagged).fit(Xc[shuffled], yc[shuffled]).estimators_samples_
+    ):
+        moved[shuffled[rows]] = k
+    assert_array_equal(moved, labels)
+
+
+def test_split_is_reproducible_and_seeded(data):
+    X, y, sample_weight = data
+    fits = [
+        BaggedRMR(_member(), n_estimators=3, random_state=seed).fit(
+            X, y, sample_weight=sample_weight
+        )
+        for seed in (0, 0, 1)
+    ]
+    assert_array_equal(fits[0].coef_, fits[1].coef_)
+    for rows, again, other in zip(
+        *(fit.estimators_samples_ for fit in fits), strict=True
+    ):
+        assert_array_equal(rows, again)
+        assert not np.array_equal(rows, other)
+    generator = np.random.RandomState(5)
+    assert_array_equal(
+        BaggedRMR(_member(), random_state=generator).fit(X, y).estimators_samples_[0],
+        BaggedRMR(_member(), random_state=np.random.RandomState(5))
+        .fit(X, y)
+        .estimators_samples_[0],
+    )

@@ -39,7 +39,19 @@ ESTIMATORS = [
 ]
 
 # The estimators declare their expected failures (each with a reason; the aim
-# is none) in one place, which users pass to check_estimator too.
+# is none) in one place, which users pass to check_estimator too. Only SGD
+# declares one.
+
+
+def test_only_sgd_declares_expected_failures():
+    declaring = [
+        repr(estimator) for estimator in ESTIMATORS if expected_failed_checks(estimator)
+    ]
+    assert declaring == [repr(RMRegressor(solver="sgd", random_state=0))]
+    sgd_members = BaggedRMR(RMRegressor(solver="sgd"))
+    assert set(expected_failed_checks(sgd_members)) == {
+        "check_sample_weight_equivalence_on_dense_data"
+    }
 
 
 @pytest.mark.slow

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from numpy.testing import assert_allclose
+from numpy.testing import assert_allclose, assert_array_equal
 
 da = pytest.importorskip("dask.array")
 distributed = pytest.importorskip("distributed")
@@ -170,6 +170,34 @@ def test_bagged_on_dask_arrays_equals_numpy_fit(client, data, no_gather, combine
         dask_fit.estimators_samples_, numpy_fit.estimators_samples_, strict=True
     ):
         assert_allclose(rows, numpy_rows)
+
+
+def test_bagged_dask_split_is_the_numpy_split_of_the_rows_values(
+    client, data, no_gather
+):
+    """The hashes are summed chunk by chunk on the workers, float32 rows and
+    chunks of copies and of zero weight included."""
+    X, Y, sample_weight = data
+    copies = np.r_[np.arange(2000), np.arange(300)]
+    X, Y = X[copies].astype(np.float32), Y[copies]
+    sample_weight = np.r_[sample_weight, np.zeros(300)]
+    params = {"n_estimators": 4, "random_state": 0}
+    numpy_fit = BaggedRMR(_model(), **params).fit(X, Y, sample_weight=sample_weight)
+    dask_fit = BaggedRMR(_model(), **params).fit(
+        *_as_dask(X, Y, sample_weight, rows=300)
+    )
+    for rows, numpy_rows in zip(
+        dask_fit.estimators_samples_, numpy_fit.estimators_samples_, strict=True
+    ):
+        assert_array_equal(rows, numpy_rows)
+    # A copy goes with its row.
+    labels = np.empty(len(copies), dtype=int)
+    for k, rows in enumerate(dask_fit.estimators_samples_):
+        labels[rows] = k
+    assert_array_equal(labels[2000:], labels[:300])
+    assert_allclose(
+        dask_fit.estimators_coef_, numpy_fit.estimators_coef_, rtol=1e-4, atol=1e-5
+    )
 
 
 def test_bagged_under_the_joblib_dask_backend(client, data):

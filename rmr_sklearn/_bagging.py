@@ -195,7 +195,7 @@ class BaggedRMR(
     of their coefficients, as in the paper.
 
     Dask arrays are accepted by ``fit`` (install ``rmr_sklearn[dask]``): the
-    rows' hashes are computed on the workers chunk by chunk (8 bytes a row
+    rows' hashes are computed on the workers chunk by chunk (9 bytes a row
     reach the client; the split equals the numpy one), the members'
     statistics as dask tasks over X's chunks and tree-summed; only M x M
     statistics reach the client.

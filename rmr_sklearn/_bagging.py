@@ -31,7 +31,7 @@ from rmr_sklearn._mapping import MAPPING_DEFAULTS, feature_map_of
 from rmr_sklearn._parallel import single_threaded_blas, thread_count
 from rmr_sklearn._regressor import RMRegressor, average_of, keeps_stats
 from rmr_sklearn._row_split import (
-    distinct_hashes,
+    distinct_ranks,
     subset_labels,
     weighted_row_hashes,
 )
@@ -323,9 +323,9 @@ class BaggedRMR(
             )
         else:
             hashes, positive = row_values(data.X, data.Y, data.sample_weight)
-        distinct = distinct_hashes(hashes, positive)
-        self._check_member_rows(len(distinct))
-        return subset_labels(hashes, distinct, self.n_estimators)
+        ranks, n_distinct = distinct_ranks(hashes, positive)
+        self._check_member_rows(n_distinct)
+        return subset_labels(ranks, n_distinct, self.n_estimators)
 
     def _thread_budget(self):
         """(members run at once, engine threads per member): at most n_jobs

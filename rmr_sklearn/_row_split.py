@@ -14,7 +14,7 @@ chunk by chunk for dask arrays, with the same values as for numpy.
 
 import numpy as np
 
-__all__ = ["distinct_hashes", "row_hashes", "subset_labels", "weighted_row_hashes"]
+__all__ = ["distinct_ranks", "row_hashes", "subset_labels", "weighted_row_hashes"]
 
 # splitmix64's constants (Steele, Lea and Flood, 2014).
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
@@ -62,18 +62,42 @@ def weighted_row_hashes(seed, X, Y, sample_weight):
     return row_hashes(X, Y, seed), sample_weight > 0
 
 
-def distinct_hashes(hashes, positive):
-    """The sorted distinct hashes of the rows of positive weight: the
-    distinct rows the split deals out (their number is how many subsets can
-    be non-empty)."""
-    return np.unique(hashes[positive])
+def distinct_ranks(hashes, positive):
+    """The rank of each row's hash among the distinct hashes of the rows of
+    positive weight (the distinct rows the split deals out), in one sort.
+
+    Parameters
+    ----------
+    hashes : ndarray of shape (n_samples,), uint64
+        From :func:`row_hashes`.
+    positive : ndarray of shape (n_samples,), bool
+        Whether each row's weight is positive.
+
+    Returns
+    -------
+    ranks : ndarray of shape (n_samples,), int64
+        How many distinct hashes of positive rows are smaller than the row's:
+        copies of a row share it, and a row of zero weight gets the rank its
+        hash would take.
+    n_distinct : int
+        The number of distinct hashes of positive rows.
+    """
+    order = np.argsort(hashes)
+    ordered = hashes[order]
+    starts = np.flatnonzero(np.r_[True, ordered[1:] != ordered[:-1]])
+    counted = np.logical_or.reduceat(positive[order], starts).astype(np.int64)
+    before = np.cumsum(counted) - counted
+    ranks = np.empty(len(hashes), dtype=np.int64)
+    ranks[order] = np.repeat(before, np.diff(np.r_[starts, len(hashes)]))
+    return ranks, int(counted.sum())
 
 
-def subset_labels(hashes, distinct, n_subsets):
-    """The subset of each row, in ``[0, n_subsets)``: the distinct rows of
-    positive weight ``distinct`` (from :func:`distinct_hashes`) cut in hash
-    order into ``n_subsets`` contiguous blocks whose sizes differ by at most
-    one; a row of zero weight goes to the block its hash falls in.
+def subset_labels(ranks, n_distinct, n_subsets):
+    """The subset of each row, in ``[0, n_subsets)``: the ``n_distinct``
+    distinct rows of positive weight cut in the order of their ranks (from
+    :func:`distinct_ranks`) into ``n_subsets`` contiguous blocks whose sizes
+    differ by at most one; a row of zero weight goes to the block its rank
+    falls in.
 
     Returns
     -------
@@ -81,6 +105,5 @@ def subset_labels(hashes, distinct, n_subsets):
         Of the smallest unsigned integer type that holds ``n_subsets - 1``
         (one byte per row up to 256 subsets).
     """
-    rank = np.searchsorted(distinct, hashes)
-    labels = np.minimum(rank * n_subsets // len(distinct), n_subsets - 1)
+    labels = np.minimum(ranks * n_subsets // n_distinct, n_subsets - 1)
     return labels.astype(np.min_scalar_type(n_subsets - 1))

@@ -3,7 +3,7 @@
 import numpy as np
 from numpy.testing import assert_array_equal
 
-from rmr_sklearn._row_split import distinct_hashes, row_hashes, subset_labels
+from rmr_sklearn._row_split import distinct_ranks, row_hashes, subset_labels
 
 
 def _rows(n_samples=500, seed=0):
@@ -42,13 +42,16 @@ def test_labels_cut_distinct_rows_into_near_equal_blocks():
     X, Y = _rows(103)
     weight = np.ones(103)
     weight[:13] = 0.0
-    hashes = row_hashes(X, Y, seed=1)
-    distinct = distinct_hashes(hashes, weight > 0)
-    labels = subset_labels(hashes, distinct, 9)
+    copies = np.r_[np.arange(103), np.arange(20, 40)]
+    hashes = row_hashes(X[copies], Y[copies], seed=1)
+    ranks, n_distinct = distinct_ranks(hashes, weight[copies] > 0)
+    assert n_distinct == 90
+    assert_array_equal(ranks[103:], ranks[20:40])
+    labels = subset_labels(ranks, n_distinct, 9)
     assert labels.dtype == np.uint8
-    assert set(np.bincount(labels[13:], minlength=9)) == {10}
+    assert set(np.bincount(labels[13:103], minlength=9)) == {10}
     assert labels[:13].max() < 9
     # Without the rows of zero weight, the others keep their subsets.
-    kept = subset_labels(hashes[13:], distinct_hashes(hashes[13:], weight[13:] > 0), 9)
-    assert_array_equal(kept, labels[13:])
-    assert subset_labels(hashes, distinct, 300).dtype == np.uint16
+    kept = subset_labels(*distinct_ranks(hashes[13:103], weight[13:] > 0), 9)
+    assert_array_equal(kept, labels[13:103])
+    assert subset_labels(ranks, n_distinct, 300).dtype == np.uint16

@@ -186,9 +186,8 @@ class BaggedRMR(
     The split deals out the distinct rows of positive weight: sorted by a
     seeded 64-bit hash of their values, they are cut into ``n_estimators``
     contiguous blocks whose numbers of distinct rows differ by at most one
-    (so no member is empty); the copies of a row go together, rows
-    of zero weight with the block their hash falls in, where they change
-    nothing. Weighted and repeated rows therefore give the same members, and
+    (so no member is empty); the copies of a row go together, rows of zero
+    weight with the block their hash falls in, where they change nothing. Weighted and repeated rows therefore give the same members, and
     a weight of zero is the row's removal: with closed-form members, the
     same model up to rounding. Members' sizes in rows, or in weight, can
     differ where rows repeat or weights vary; the average is the plain mean
@@ -296,7 +295,7 @@ class BaggedRMR(
             raise ValueError(
                 f"n_estimators={self.n_estimators} members cannot get disjoint, "
                 f"non-empty subsets of {n_distinct} training rows: the split deals "
-                f"out {_DISTINCT}. Use at most n_estimators={max(n_distinct, 1)}."
+                f"out {_DISTINCT}. Use at most n_estimators={n_distinct}."
             )
         needed = _MIN_ROWS_PER_SOLVE * self.n_estimators
         if self.combine == "average" and n_distinct < needed:

@@ -187,11 +187,12 @@ class BaggedRMR(
     seeded 64-bit hash of their values, they are cut into ``n_estimators``
     contiguous blocks whose numbers of distinct rows differ by at most one
     (so no member is empty); the copies of a row go together, rows of zero
-    weight with the block their hash falls in, where they change nothing. Weighted and repeated rows therefore give the same members, and
-    a weight of zero is the row's removal: with closed-form members, the
-    same model up to rounding. Members' sizes in rows, or in weight, can
-    differ where rows repeat or weights vary; the average is the plain mean
-    of their coefficients, as in the paper.
+    weight with the block their hash falls in, where they change nothing.
+    Weighted and repeated rows therefore give the same members, and a weight
+    of zero is the row's removal: with closed-form members, the same model up
+    to rounding. Members' sizes in rows, or in weight, can differ where rows
+    repeat or weights vary; the average is the plain mean of their
+    coefficients, as in the paper.
 
     Dask arrays are accepted by ``fit`` (install ``rmr_sklearn[dask]``): the
     rows' hashes are computed on the workers chunk by chunk (9 bytes a row

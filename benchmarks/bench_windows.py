@@ -95,14 +95,17 @@ def _sine(n):
 
 def cost_sets():
     """(name, X, y, n_components): the 2-d sine at 100, 600 and 2,000 rows,
-    friedman1 (10-d) at 1,000, 4,000 and 10,000, friedman2/3 (4-d) and
-    diabetes (10-d, 442 rows), each with 30% more rows held out for R²."""
+    friedman1 (10-d) at 1,000, 4,000 and 10,000 (M = 1000 and 2000),
+    friedman2/3 (4-d) and diabetes (10-d, 309 rows), each with 30% more
+    rows held out for R²."""
     sets = [
         (f"2-d sine, {n:,} rows", *_sine(n * 10 // 7), 2000) for n in (100, 600, 2000)
     ]
     for n in (1000, 4000, 10_000):
         X, y = make_friedman1(n * 10 // 7, noise=1.0, random_state=0)
+        # M = 1000 as issue 18 measured it, and the default M = 2000.
         sets.append((f"friedman1, {n:,} rows", X, y, 1000))
+        sets.append((f"friedman1, {n:,}, M=2000", X, y, 2000))
     sets.append(
         (
             "friedman2, 2,000 rows",

@@ -803,7 +803,10 @@ def test_nufft_serves_partial_fit_cv_folds_and_bagging(noisy_surface):
         .predict(X)
         for algorithm in ("direct", "nufft")
     ]
-    np.testing.assert_allclose(bagged[1], bagged[0], rtol=1e-9)
+    # Relative to the largest prediction: one near zero differs by 2e-12.
+    np.testing.assert_allclose(
+        bagged[1], bagged[0], rtol=0, atol=1e-9 * np.abs(bagged[0]).max()
+    )
 
 
 def test_nufft_needs_a_sin_or_cos_mapping_and_finufft(data, monkeypatch):

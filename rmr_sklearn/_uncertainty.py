@@ -7,7 +7,8 @@
 from its own fitted model gets it; :class:`DelegatesCalibration` into
 :class:`~rmr_sklearn._base.DelegatesToFitted`, for the meta-estimators. The
 relation and the intervals are the engine's
-(:mod:`rmr_sklearn._calibration`); this module only asks the estimator for
+(:mod:`rmr_sklearn._calibration`, on the fields of
+:mod:`rmr_sklearn._coverage_fields`); this module only asks the estimator for
 its held-out predictions and keeps the result.
 
 An estimator supports :meth:`~CalibratesPredictions.calibrate` by defining
@@ -40,15 +41,17 @@ from sklearn.utils.validation import check_array, check_is_fitted
 from rmr_sklearn._calibration import (
     block_of,
     calibration_plan,
+    fit_calibration,
+    near_distance,
+)
+from rmr_sklearn._coverage_fields import (
     coarse_axis,
     field_at,
-    fit_calibration,
     grid_distance,
     grid_interpolation,
     group_occupancy,
     held_out_distance,
     local_scale_field,
-    near_distance,
     residual_sums,
     row_distance,
 )

@@ -5,21 +5,23 @@ import pytest
 
 from rmr_sklearn._calibration import (
     GAP_SHARE,
-    LOCAL_EXPONENT,
     N_BLOCK_FOLDS,
     UncertaintyCalibration,
     block_of,
     calibration_plan,
+    fit_calibration,
+    near_distance,
+)
+from rmr_sklearn._coverage_fields import (
+    LOCAL_EXPONENT,
     coarse_axis,
     field_at,
-    fit_calibration,
     grid_distance,
     grid_interpolation,
     group_occupancy,
     held_out_distance,
     interpolation_weights,
     local_scale_field,
-    near_distance,
     residual_sums,
     row_distance,
 )

@@ -56,9 +56,11 @@ MAX_BINS = 12
 NEAR_QUANTILE = 0.95
 # Scores kept per conformal class (order statistics, evenly spaced).
 MAX_SCORES = 2000
-# Away from the data the errors of a hole move together: the far quantile is
-# also at least this quantile, over the held-out blocks of at least
-# MIN_BLOCK_ROWS rows, of each block's own quantile (kept at BLOCK_LEVELS).
+# Away from the data the errors of a hole move together: the far std is that
+# of this quantile, over the held-out blocks of at least MIN_BLOCK_ROWS far
+# rows, of each block's mean squared score; the far interval's quantile is
+# at least the conformal quantile, over those blocks, of each block's own
+# (kept at BLOCK_LEVELS), so that a new hole like them is covered.
 BLOCK_SHARE = 0.75
 MIN_BLOCK_ROWS = 10
 BLOCK_LEVELS = np.linspace(0.5, 0.99, 50)
@@ -291,7 +293,8 @@ class UncertaintyCalibration:
     field_cell : float
     block_quantiles : ndarray of shape (n_blocks, len(BLOCK_LEVELS), T) or None
         Each held-out block's quantiles of its far rows' scores; the far
-        class's quantile is at least their ``BLOCK_SHARE`` quantile.
+        class's quantile is at least their conformal quantile (see
+        :meth:`quantile`).
     hole_near : float or None
         The distances it was fitted on are :func:`hole_scaled` beyond this
         (the ``near`` of the gaps); None, raw distances.
@@ -344,12 +347,14 @@ class UncertaintyCalibration:
         """The conformal quantile of each class at ``coverage``, (2, T): the
         ``ceil((n + 1) coverage)``-th smallest score of the class (its
         largest when that is beyond n); for the far class at least the
-        ``BLOCK_SHARE`` quantile over held-out blocks of their own."""
+        same conformal quantile over the held-out blocks of each block's
+        own quantile at ``coverage``: the ``ceil((B + 1) coverage)``-th
+        smallest of B, so that a new hole like the blocks is covered at
+        ``coverage`` with that probability (a hole's errors move together:
+        its rows are not exchangeable with other holes' rows)."""
         quantiles = []
         for sorted_scores, n in zip(self.scores, self.n_scores, strict=True):
-            rank = min(math.ceil((n + 1) * coverage), n)
-            position = (rank - 1) * (len(sorted_scores) - 1) / max(n - 1, 1)
-            quantiles.append(sorted_scores[int(round(position))])
+            quantiles.append(_conformal_quantile(sorted_scores, n, coverage))
         quantiles = np.array(quantiles)
         if self.block_quantiles is not None:
             per_block = np.stack(
@@ -361,8 +366,10 @@ class UncertaintyCalibration:
                     for block in self.block_quantiles
                 ]
             )
+            per_block = np.sort(per_block, axis=0)
             quantiles[1] = np.maximum(
-                quantiles[1], np.quantile(per_block, BLOCK_SHARE, axis=0)
+                quantiles[1],
+                _conformal_quantile(per_block, len(per_block), coverage),
             )
         return quantiles
 
@@ -568,6 +575,15 @@ def _tail_power(knots, ratios):
         return _DEFAULT_POWER
     slope = np.polyfit(np.log(knots[tail]), np.log(ratios[tail]), 1)[0]
     return float(np.clip(slope, 0.0, _MAX_POWER))
+
+
+def _conformal_quantile(sorted_scores, n, coverage):
+    """The ``ceil((n + 1) coverage)``-th smallest of ``n`` scores (the
+    largest when that is beyond n), from their sorted order statistics
+    ``sorted_scores`` (all n, or evenly spaced ones), (T,)."""
+    rank = min(math.ceil((n + 1) * coverage), n)
+    position = (rank - 1) * (len(sorted_scores) - 1) / max(n - 1, 1)
+    return sorted_scores[int(round(position))]
 
 
 def _order_statistics(scores):

@@ -67,10 +67,16 @@ def _plan(n_samples, n_components=2000, n_features=2):
 
 
 def test_small_data_is_searched_with_as_many_features_as_rows():
-    plan = _plan(600)
-    assert (plan.n_samples, plan.n_components) == (600, 600)
-    assert plan.rescale == 1.0 and not plan.is_whole(600, 2000)
+    plan = _plan(499)
+    assert (plan.n_samples, plan.n_components) == (499, 499)
+    assert plan.rescale == 1.0 and not plan.is_whole(499, 2000)
     assert _plan(100).n_samples == 100
+    # Above the floor of 500 rows the share is at most the floor: 999 rows
+    # are searched as 1000 are, not whole for want of a halving.
+    for n_samples in (600, 999, 1000):
+        plan = _plan(n_samples)
+        assert (plan.n_samples, plan.n_components) == (500, 500)
+        assert plan.rescale == pytest.approx((n_samples / 500) ** 0.5)
 
 
 def test_large_data_is_searched_on_a_share_scaled_back_up():

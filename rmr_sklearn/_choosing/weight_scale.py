@@ -197,7 +197,8 @@ def plan_search(
     The features go first, down to the rows' number: with fewer rows than
     features the best scale follows the rows (the rule's sqrt(n) branch), so
     it is searched at the fit's scale. Then rows and features halve together,
-    keeping at least 500 rows and 128 features, and the best scale found is
+    keeping at least 500 rows (with as many features as rows, a last step
+    may take fewer than half) and 128 features, and the best scale found is
     scaled up by ``(min(n, M) / min(n', M'))**(1/d)``: the finest detail a
     model resolves grows as min(n, M)**(1/d) in d dimensions (measured:
     x sqrt(2) per doubling of M in 2-d terrain).
@@ -218,10 +219,18 @@ def plan_search(
         features = max(floor, features // 2)
     while (
         not affordable(rows, features)
-        and rows // 2 >= _MIN_SEARCH_ROWS
         and features // 2 >= _MIN_SEARCH_FEATURES
+        and (
+            rows // 2 >= _MIN_SEARCH_ROWS
+            # With as many features as rows, a last step to the floor of rows
+            # halves the eigendecomposition too (999 rows: 500, not 999);
+            # with fewer features it would not, and the scale chosen on 500
+            # rows of 250 features lost up to 0.01 R² (friedman3, 5-d sines).
+            or (rows > _MIN_SEARCH_ROWS and features >= rows)
+        )
     ):
-        rows, features = rows // 2, features // 2
+        fewer = max(_MIN_SEARCH_ROWS, rows // 2)
+        rows, features = fewer, max(_MIN_SEARCH_FEATURES, features * fewer // rows)
     share = rows / n_samples
     d = max(1, n_features)
     rescale = (min(n_samples, n_components) / min(rows, features)) ** (1.0 / d)

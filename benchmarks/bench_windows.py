@@ -9,7 +9,8 @@ weight scales (about 0.35, 0.5, 0.7 and 1.0 sqrt(M)). The target: on every
 window, auto's RMSE within 1.5 times the best fixed scale's.
 
 Cost: on generic data (a 2-d sine of 100, 600 and 2,000 rows with M = 2000;
-friedman1 in 10-d at 1,000-10,000 rows, friedman2 and 3, diabetes, M = 1000),
+friedman1 in 10-d at 1,000-10,000 rows, friedman2 and 3, diabetes, M = 1000,
+and the default M = 2000),
 the default fit's time over that of a fit with the hyperparameters it chose,
 the median of a few runs in the same process (target <= 2.5), and the
 default's R² on 30% more rows held out.
@@ -95,9 +96,9 @@ def _sine(n):
 
 def cost_sets():
     """(name, X, y, n_components): the 2-d sine at 100, 600 and 2,000 rows,
-    friedman1 (10-d) at 1,000, 4,000 and 10,000 (M = 1000 and 2000),
-    friedman2/3 (4-d) and diabetes (10-d, 309 rows), each with 30% more
-    rows held out for R²."""
+    friedman1 (10-d) at 1,000, 4,000 and 10,000 and friedman2/3 (4-d) at
+    2,000 (M = 1000 and the default 2000), and diabetes (10-d, 309 rows),
+    each with 30% more rows held out for R²."""
     sets = [
         (f"2-d sine, {n:,} rows", *_sine(n * 10 // 7), 2000) for n in (100, 600, 2000)
     ]
@@ -106,20 +107,12 @@ def cost_sets():
         # M = 1000 as issue 18 measured it, and the default M = 2000.
         sets.append((f"friedman1, {n:,} rows", X, y, 1000))
         sets.append((f"friedman1, {n:,}, M=2000", X, y, 2000))
-    sets.append(
-        (
-            "friedman2, 2,000 rows",
-            *make_friedman2(2857, noise=10.0, random_state=0),
-            1000,
-        )
-    )
-    sets.append(
-        (
-            "friedman3, 2,000 rows",
-            *make_friedman3(2857, noise=0.1, random_state=0),
-            1000,
-        )
-    )
+    for name, (X, y) in (
+        ("friedman2", make_friedman2(2857, noise=10.0, random_state=0)),
+        ("friedman3", make_friedman3(2857, noise=0.1, random_state=0)),
+    ):
+        sets.append((f"{name}, 2,000 rows", X, y, 1000))
+        sets.append((f"{name}, 2,000, M=2000", X, y, 2000))
     sets.append(("diabetes, 309 rows", *load_diabetes(return_X_y=True), 1000))
     return sets
 

@@ -26,7 +26,12 @@ from sklearn.utils.validation import (
     validate_data,
 )
 
-from rmr_sklearn._choosing.penalty import CV_MAX_ROWS, auto_penalty, penalty_rows
+from rmr_sklearn._choosing.penalty import (
+    CV_MAX_ROWS,
+    auto_penalty,
+    chooses_by_gcv,
+    penalty_rows,
+)
 from rmr_sklearn._choosing.weight_scale import plan_search, rule_scale, search_scale
 from rmr_sklearn._compat import (
     ALL_ZERO_WEIGHTS,
@@ -391,16 +396,22 @@ class RMRBase:
         report_step("choosing the weight scale")
         best, _ = search_scale(score, plan.start, plan.ceiling)
         scale = best * plan.rescale
-        # The search's penalty serves the fit: an absolute alpha of summed
-        # statistics does not depend on the rows' number (noise over prior
-        # variance), and grows with the features' (a function's prior is the
-        # sum of M coefficients'). On 15 data sets (2-d sines, a 1-d chirp,
-        # friedman1-3, diabetes, 3-, 5- and 6-d functions, a DEM sample,
-        # planet) test R² moved by -0.0012 to +0.07 against choosing the
-        # penalty again on the fit's own rows, which cost up to 3 fits.
-        data.chosen_penalties[scale] = (
-            penalties[best] * n_components / plan.n_components
-        )
+        if plan.is_whole(n_samples, n_components):
+            # The search scored the fit's own problem: its penalty is known.
+            data.chosen_penalties[scale] = penalties[best]
+        elif chooses_by_gcv(n_samples, n_components):
+            # Where the fit would choose its penalty by GCV (one M x M
+            # eigendecomposition, up to 3 fits), the search's serves: an
+            # absolute alpha of summed statistics does not depend on the
+            # rows' number (noise over prior variance) and grows with the
+            # features' (a function's prior is the sum of M coefficients').
+            # On planet, a DEM sample and friedman1 at 4,000-10,000 rows the
+            # test R² moved by -0.0009 to +0.006 against choosing it again;
+            # on fewer rows, where leave-one-out chooses it again cheaply,
+            # the moves were larger both ways (-0.065 to +0.07).
+            data.chosen_penalties[scale] = (
+                penalties[best] * n_components / plan.n_components
+            )
         return scale
 
     @staticmethod

@@ -46,6 +46,7 @@ __all__ = [
     "auto_penalty",
     "block_penalty_weights",
     "choose_alpha",
+    "chooses_by_gcv",
     "distinct_rows",
     "gcv_scores",
     "loo_scores",
@@ -238,6 +239,21 @@ def choose_alpha(stats, fit_intercept, *, rows=None, penalty_weights=None):
     return float(alphas[best]), float(scores[best])
 
 
+def chooses_by_gcv(n_samples, n_components):
+    """Whether an "auto" penalty of ``n_samples`` rows and ``n_components``
+    features is chosen by GCV on the statistics (see :func:`penalty_rows`):
+    above ``SAMPLED_MAX_ROWS`` rows, or where a sampled leave-one-out would
+    cost more than the GCV, or the GCV at most a fifth of the pass."""
+    if n_samples <= CV_MAX_ROWS:
+        return False
+    gcv = EIGH_COST * n_components**3
+    return (
+        n_samples > SAMPLED_MAX_ROWS
+        or gcv <= loo_cost(CV_MAX_ROWS, n_components)
+        or gcv <= _GCV_SHARE * n_samples * n_components**2
+    )
+
+
 def penalty_rows(n_samples, n_components, seed):
     """The rows whose leave-one-out scores an "auto" penalty: all of them
     (a slice) up to ``CV_MAX_ROWS``; a seeded random ``CV_MAX_ROWS`` of up to
@@ -254,13 +270,7 @@ def penalty_rows(n_samples, n_components, seed):
     """
     if n_samples <= CV_MAX_ROWS:
         return slice(None)
-    gcv = EIGH_COST * n_components**3
-    sampled = loo_cost(CV_MAX_ROWS, n_components)
-    if (
-        n_samples > SAMPLED_MAX_ROWS
-        or gcv <= sampled
-        or gcv <= _GCV_SHARE * n_samples * n_components**2
-    ):
+    if chooses_by_gcv(n_samples, n_components):
         return None
     rng = np.random.RandomState(seed)
     return np.sort(rng.choice(n_samples, CV_MAX_ROWS, replace=False))

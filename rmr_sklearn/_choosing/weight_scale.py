@@ -34,10 +34,11 @@ __all__ = [
 
 # Scale search: candidates sqrt(2) apart, and a candidate must lower the score
 # by this much (relative) to count as better, so that flat curves stop early
-# (0.5%: far below a leave-one-out score's noise, on 500 rows about 6%).
+# (1%: far below a leave-one-out score's noise, about 6% on 500 rows; 0.5%
+# walked on to 8 scales of a smooth 2-d sine for a 0.75% lower score).
 _SCALE_STEP = np.sqrt(2.0)
 _MAX_STEPS = 24
-_IMPROVEMENT = 5e-3
+_IMPROVEMENT = 1e-2
 
 # The starting point of the scale search, s = c * n**(2a / max(d, 2)) * 2 / d,
 # capped at cap * M**(1/d). In d = 2 it is c * n**a, fitted to the best scales
@@ -144,6 +145,9 @@ _CHOLESKY_COST = 1.0 / 3.0
 _TYPICAL_CANDIDATES = 5
 _SEARCH_BUDGET = 0.75
 _MIN_SEARCH_FEATURES = 128
+# Features are halved alone only down to this many (250 features of 500 rows
+# chose scales that lost up to 0.02 R²: friedman1, 5-d sines).
+_MIN_ALONE_FEATURES = 500
 # Fewer rows make cross-validation scores too noisy to rank scales by.
 _MIN_SEARCH_ROWS = 500
 
@@ -197,8 +201,9 @@ def plan_search(
     The features go first, down to the rows' number: with fewer rows than
     features the best scale follows the rows (the rule's sqrt(n) branch), so
     it is searched at the fit's scale. Then rows and features halve together,
-    keeping at least 500 rows (with as many features as rows, a last step
-    may take fewer than half) and 128 features, and the best scale found is
+    keeping at least 500 rows (data of fewer than 1,000 rows with as many
+    features go down to 500) and 128 features, then the features alone down
+    to 500; the best scale found is
     scaled up by ``(min(n, M) / min(n', M'))**(1/d)``: the finest detail a
     model resolves grows as min(n, M)**(1/d) in d dimensions (measured:
     x sqrt(2) per doubling of M in 2-d terrain).
@@ -222,15 +227,21 @@ def plan_search(
         and features // 2 >= _MIN_SEARCH_FEATURES
         and (
             rows // 2 >= _MIN_SEARCH_ROWS
-            # With as many features as rows, a last step to the floor of rows
-            # halves the eigendecomposition too (999 rows: 500, not 999);
-            # with fewer features it would not, and the scale chosen on 500
-            # rows of 250 features lost up to 0.01 R² (friedman3, 5-d sines).
-            or (rows > _MIN_SEARCH_ROWS and features >= rows)
+            # Data of fewer than 1,000 rows, with as many features, go down to
+            # the floor of rows (999 rows: 500, as 1,000 do, not 999). Not
+            # with fewer features (the scale chosen on 500 rows of 250 lost up
+            # to 0.01 R²: friedman3, 5-d sines), nor after a halving (1,999
+            # rows of friedman3 searched on 500 lost 0.02 R² at M = 2000).
+            or (rows == n_samples > _MIN_SEARCH_ROWS and features >= rows)
         )
     ):
         fewer = max(_MIN_SEARCH_ROWS, rows // 2)
         rows, features = fewer, max(_MIN_SEARCH_FEATURES, features * fewer // rows)
+    # Then the features alone, to no fewer than 500: the eigendecomposition
+    # of 999 rows is of 500 x 500 in the primal (friedman2 and 3 at 2,000
+    # rows chose the scales of their 999 x 999 searches).
+    while not affordable(rows, features) and features > _MIN_ALONE_FEATURES:
+        features = max(_MIN_ALONE_FEATURES, features // 2)
     share = rows / n_samples
     d = max(1, n_features)
     rescale = (min(n_samples, n_components) / min(rows, features)) ** (1.0 / d)

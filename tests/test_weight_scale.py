@@ -77,6 +77,10 @@ def test_small_data_is_searched_with_as_many_features_as_rows():
         plan = _plan(n_samples)
         assert (plan.n_samples, plan.n_components) == (500, 500)
         assert plan.rescale == pytest.approx((n_samples / 500) ** 0.5)
+    # After a halving, fewer features alone (to 500), not fewer rows: 1,999
+    # rows searched on 500 chose a scale that lost 0.02 R² (friedman3).
+    plan = _plan(1999)
+    assert (plan.n_samples, plan.n_components) == (999, 500)
 
 
 def test_large_data_is_searched_on_a_share_scaled_back_up():

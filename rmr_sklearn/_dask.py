@@ -101,6 +101,24 @@ class DaskMoments:
     box: np.ndarray
 
 
+def _per_chunk(X, y, sample_weight, function, *args):
+    """``function(*args, X, y, sample_weight)`` of every row chunk, computed
+    on the workers; the list of results, in row order, on the client."""
+    n_chunks = X.numblocks[0]
+    (results,) = dask.compute(
+        [
+            dask.delayed(function)(*args, x, yc, w)
+            for x, yc, w in zip(
+                _blocks(X, n_chunks),
+                _blocks(y, n_chunks),
+                _blocks(sample_weight, n_chunks),
+                strict=True,
+            )
+        ]
+    )
+    return results
+
+
 def _chunk_moments(validate, X, y, sample_weight):
     X, Y, w = validate(X, y, sample_weight)
     sum_w = float(w.sum())
@@ -117,18 +135,7 @@ def dask_moments(X, y, sample_weight, validate):
     (X, Y, sample_weight)`` (the numpy path's checks), then the weighted
     mean and variance of X's columns (chunks combined as Chan et al.) and the
     weighted mean of the targets."""
-    n_chunks = X.numblocks[0]
-    (chunks,) = dask.compute(
-        [
-            dask.delayed(_chunk_moments)(validate, x, yc, w)
-            for x, yc, w in zip(
-                _blocks(X, n_chunks),
-                _blocks(y, n_chunks),
-                _blocks(sample_weight, n_chunks),
-                strict=True,
-            )
-        ]
-    )
+    chunks = _per_chunk(X, y, sample_weight, _chunk_moments, validate)
     sum_w = sum(chunk[0] for chunk in chunks)
     if sum_w <= 0:
         raise ValueError(ALL_ZERO_WEIGHTS)
@@ -156,18 +163,7 @@ def dask_row_values(X, y, sample_weight, validate, row_values):
     -------
     values : tuple of ndarray of shape (n_samples,)
     """
-    n_chunks = X.numblocks[0]
-    (chunks,) = dask.compute(
-        [
-            dask.delayed(_chunk_row_values)(validate, row_values, x, yc, w)
-            for x, yc, w in zip(
-                _blocks(X, n_chunks),
-                _blocks(y, n_chunks),
-                _blocks(sample_weight, n_chunks),
-                strict=True,
-            )
-        ]
-    )
+    chunks = _per_chunk(X, y, sample_weight, _chunk_row_values, validate, row_values)
     return tuple(np.concatenate(parts) for parts in zip(*chunks, strict=True))
 
 

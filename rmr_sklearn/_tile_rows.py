@@ -35,6 +35,7 @@ __all__ = [
     "TilePlan",
     "TileRows",
     "tiles_of_rows",
+    "weighted_tile_rows",
     "TileStream",
 ]
 
@@ -169,21 +170,28 @@ def offsets(stats):
     return stats.y_offset, stats.s_offset
 
 
+def weighted_tile_rows(tiling, X, sample_weight):
+    """For every tile that rows of X of positive weight touch: its index and
+    those rows."""
+    for index, rows, _ in tiling.tiles_of(X):
+        rows = rows[sample_weight[rows] > 0]
+        if rows.size:
+            yield index, rows
+
+
 def tiles_of_rows(tiling, seed, size, X, sample_weight, start):
     """Each tile that rows X of positive weight touch (the first row at
     stream position ``start``): ``(rows, n_rows, sum_w, box, sample)`` as
     :class:`Tile` has them."""
     found = {}
-    for index, rows, _ in tiling.tiles_of(X):
-        rows = rows[sample_weight[rows] > 0]
-        if rows.size:
-            found[index] = (
-                rows,
-                rows.size,
-                float(sample_weight[rows].sum()),
-                bounding_box(X[rows]),
-                bottom_rows(start + rows, seed, size),
-            )
+    for index, rows in weighted_tile_rows(tiling, X, sample_weight):
+        found[index] = (
+            rows,
+            rows.size,
+            float(sample_weight[rows].sum()),
+            bounding_box(X[rows]),
+            bottom_rows(start + rows, seed, size),
+        )
     return found
 
 
@@ -235,9 +243,8 @@ def chunk_tile_stats(tiling, wanted, engine, X, Y, sample_weight, start):
     """A dask chunk's statistics in each tile of ``wanted`` its rows of
     positive weight touch."""
     parts = {}
-    for index, rows, _ in tiling.tiles_of(X):
-        rows = rows[sample_weight[rows] > 0]
-        if index in wanted and rows.size:
+    for index, rows in weighted_tile_rows(tiling, X, sample_weight):
+        if index in wanted:
             parts[index] = rows_stats(
                 X[rows], Y[rows], sample_weight[rows], wanted[index], engine
             )

@@ -56,39 +56,18 @@ from pathlib import Path
 
 import numpy as np
 from _common import DEFAULT_PLANET
+from _holes import SEED, cut, dem_holes, dem_window_hole, terrain_holes
 from scipy.interpolate import RBFInterpolator, griddata
 from sklearn.neighbors import KNeighborsRegressor
 
 from rmr_sklearn import BlockKFold, RMRegressor, RMRegressorCV, TiledRMR
 from rmr_sklearn._choosing.scoring import best_candidate
-from rmr_sklearn.datasets import load_jacksboro_dem, load_xyz, make_terrain
+from rmr_sklearn.datasets import load_xyz
 
-SEED = 0
-GAP_SHARE = 0.1
 BLOCKS_PER_SIDE = 8
 TWO_BLOCKS = (500, 1500)
 # Tolerances besides the default 0.02 whose choices are reported.
 OTHER_TOLERANCES = (0.0, 0.01, 0.05, 0.1, None)
-
-
-def cut(X, y, holes, seed):
-    """Split into training rows, gap rows and one row set per hole.
-
-    ``holes`` are squares ``(x_min, y_min, side)``; the gaps are a random
-    ``GAP_SHARE`` of the rows in no hole.
-    """
-    in_hole = [
-        (X[:, 0] >= x0)
-        & (X[:, 0] < x0 + side)
-        & (X[:, 1] >= y0)
-        & (X[:, 1] < y0 + side)
-        for x0, y0, side in holes
-    ]
-    outside = ~np.any(in_hole, axis=0)
-    rng = np.random.RandomState(seed)
-    gaps = outside & (rng.uniform(size=len(y)) < GAP_SHARE)
-    train = outside & ~gaps
-    return train, gaps, in_hole
 
 
 def interpolators():
@@ -262,44 +241,17 @@ def verdict(rows):
 
 
 def dem_scenario(settings):
-    dem = load_jacksboro_dem()
-    rows, cols = dem.grid_shape
-    cells = np.arange(rows * cols).reshape(rows, cols)
-    keep = cells[::2, ::2].ravel()  # every other cell
-    X, y = dem.data[keep], dem.target[keep]
-    dx = abs(dem.data[1, 0] - dem.data[0, 0])
-    dy = abs(dem.data[cols, 1] - dem.data[0, 1])
-    cell = float(np.hypot(dx, dy) / np.sqrt(2))
-    # Holes of 10, 25 and 50 cells of the full DEM, apart from each other.
-    width, height = np.ptp(X, axis=0)
-    holes = [
-        (0.15 * width, 0.2 * height, 10 * cell),
-        (0.6 * width, 0.15 * height, 25 * cell),
-        (0.35 * width, 0.55 * height, 50 * cell),
-    ]
-    return run_scenario("jacksboro DEM (every other cell)", X, y, holes, settings)
+    return run_scenario("jacksboro DEM (every other cell)", *dem_holes(), settings)
 
 
 def dem_window_scenario(settings):
-    """The size of the issue's throwaway experiment: an 87 x 61 cell window
-    of the DEM, half its cells kept, one hole of 16 x 16 cells."""
-    dem = load_jacksboro_dem()
-    rows, cols = dem.grid_shape
-    cells = np.arange(rows * cols).reshape(rows, cols)[100:161, 150:237].ravel()
-    keep = cells[np.random.RandomState(SEED).uniform(size=cells.size) < 0.5]
-    X, y = dem.data[keep], dem.target[keep]
-    cell = float(abs(dem.data[1, 0] - dem.data[0, 0]))
-    low, span = X.min(axis=0), np.ptp(X, axis=0)
-    holes = [(low[0] + 0.4 * span[0], low[1] + 0.35 * span[1], 16 * cell)]
     return run_scenario(
-        "jacksboro DEM window (87 x 61 cells, half kept)", X, y, holes, settings
+        "jacksboro DEM window (87 x 61 cells, half kept)", *dem_window_hole(), settings
     )
 
 
 def terrain_scenario(settings):
-    X, y = make_terrain(20_000, extent=1000.0, noise=1.0, random_state=SEED)
-    holes = [(150.0, 600.0, 80.0), (500.0, 250.0, 160.0)]
-    return run_scenario("synthetic terrain (1000 m)", X, y, holes, settings)
+    return run_scenario("synthetic terrain (1000 m)", *terrain_holes(), settings)
 
 
 def planet_scenario(path, settings):

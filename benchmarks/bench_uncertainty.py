@@ -32,65 +32,19 @@ from pathlib import Path
 
 import numpy as np
 from _common import DEFAULT_PLANET
+from _holes import SEED, cut, dem_holes, dem_window_hole, terrain_holes
 from scipy.spatial import cKDTree
 from scipy.stats import spearmanr
 
 from rmr_sklearn import RMRegressor, TiledRMR
-from rmr_sklearn.datasets import load_jacksboro_dem, load_xyz, make_terrain
+from rmr_sklearn.datasets import load_xyz, make_terrain
 
-SEED = 0
-GAP_SHARE = 0.1
 COVERAGE = 0.9
 GRID_SIDE = 2000
 MODELS = {
     "RMRegressor": lambda: RMRegressor(random_state=SEED),
     "TiledRMR": lambda: TiledRMR(random_state=SEED),
 }
-
-
-def cut(X, y, holes, seed):
-    """Training rows, gap rows and one row mask per square hole
-    ``(x_min, y_min, side)``, as bench_holes cuts them."""
-    in_hole = [
-        (X[:, 0] >= x0) & (X[:, 0] < x0 + s) & (X[:, 1] >= y0) & (X[:, 1] < y0 + s)
-        for x0, y0, s in holes
-    ]
-    outside = ~np.any(in_hole, axis=0)
-    gaps = outside & (np.random.RandomState(seed).uniform(size=len(y)) < GAP_SHARE)
-    return outside & ~gaps, gaps, in_hole
-
-
-def dem_scenario():
-    dem = load_jacksboro_dem()
-    rows, cols = dem.grid_shape
-    keep = np.arange(rows * cols).reshape(rows, cols)[::2, ::2].ravel()
-    X, y = dem.data[keep], dem.target[keep]
-    dx = abs(dem.data[1, 0] - dem.data[0, 0])
-    dy = abs(dem.data[cols, 1] - dem.data[0, 1])
-    cell = float(np.hypot(dx, dy) / np.sqrt(2))
-    width, height = np.ptp(X, axis=0)
-    holes = [
-        (0.15 * width, 0.2 * height, 10 * cell),
-        (0.6 * width, 0.15 * height, 25 * cell),
-        (0.35 * width, 0.55 * height, 50 * cell),
-    ]
-    return X, y, holes
-
-
-def window_scenario():
-    dem = load_jacksboro_dem()
-    rows, cols = dem.grid_shape
-    cells = np.arange(rows * cols).reshape(rows, cols)[100:161, 150:237].ravel()
-    keep = cells[np.random.RandomState(SEED).uniform(size=cells.size) < 0.5]
-    X, y = dem.data[keep], dem.target[keep]
-    cell = float(abs(dem.data[1, 0] - dem.data[0, 0]))
-    low, span = X.min(axis=0), np.ptp(X, axis=0)
-    return X, y, [(low[0] + 0.4 * span[0], low[1] + 0.35 * span[1], 16 * cell)]
-
-
-def terrain_scenario():
-    X, y = make_terrain(20_000, extent=1000.0, noise=1.0, random_state=SEED)
-    return X, y, [(150.0, 600.0, 80.0), (500.0, 250.0, 160.0)]
 
 
 def terrain_seed_scenario(seed):
@@ -243,9 +197,9 @@ def main():
     parser.add_argument("--planet", default=str(DEFAULT_PLANET))
     scenarios = {
         "planet": planet_scenario(parser.parse_known_args()[0].planet),
-        "dem": dem_scenario,
-        "window": window_scenario,
-        "terrain": terrain_scenario,
+        "dem": dem_holes,
+        "window": dem_window_hole,
+        "terrain": terrain_holes,
         **{f"terrain-{s}": terrain_seed_scenario(s) for s in (0, 1, 2)},
     }
     parser.add_argument("--only", nargs="+", choices=[*scenarios, "grid"])

@@ -1,0 +1,70 @@
+"""The hole scenarios shared by ``bench_holes.py`` and ``bench_uncertainty.py``:
+terrains with square holes cut out, and how their rows are split into
+training rows, gaps and holes."""
+
+import numpy as np
+
+from rmr_sklearn.datasets import load_jacksboro_dem, make_terrain
+
+SEED = 0
+GAP_SHARE = 0.1
+
+
+def cut(X, y, holes, seed):
+    """Split into training rows, gap rows and one row set per hole.
+
+    ``holes`` are squares ``(x_min, y_min, side)``; the gaps are a random
+    ``GAP_SHARE`` of the rows in no hole.
+    """
+    in_hole = [
+        (X[:, 0] >= x0)
+        & (X[:, 0] < x0 + side)
+        & (X[:, 1] >= y0)
+        & (X[:, 1] < y0 + side)
+        for x0, y0, side in holes
+    ]
+    outside = ~np.any(in_hole, axis=0)
+    rng = np.random.RandomState(seed)
+    gaps = outside & (rng.uniform(size=len(y)) < GAP_SHARE)
+    train = outside & ~gaps
+    return train, gaps, in_hole
+
+
+def dem_holes():
+    """The whole jacksboro DEM, every other cell kept, and holes of 10, 25
+    and 50 cells of the full DEM, apart from each other: ``(X, y, holes)``."""
+    dem = load_jacksboro_dem()
+    rows, cols = dem.grid_shape
+    keep = np.arange(rows * cols).reshape(rows, cols)[::2, ::2].ravel()
+    X, y = dem.data[keep], dem.target[keep]
+    dx = abs(dem.data[1, 0] - dem.data[0, 0])
+    dy = abs(dem.data[cols, 1] - dem.data[0, 1])
+    cell = float(np.hypot(dx, dy) / np.sqrt(2))
+    width, height = np.ptp(X, axis=0)
+    holes = [
+        (0.15 * width, 0.2 * height, 10 * cell),
+        (0.6 * width, 0.15 * height, 25 * cell),
+        (0.35 * width, 0.55 * height, 50 * cell),
+    ]
+    return X, y, holes
+
+
+def dem_window_hole():
+    """The size of the throwaway experiment that motivated multi-scale
+    mappings: an 87 x 61 cell window of the DEM, half its cells kept, one
+    hole of 16 x 16 cells: ``(X, y, holes)``."""
+    dem = load_jacksboro_dem()
+    rows, cols = dem.grid_shape
+    cells = np.arange(rows * cols).reshape(rows, cols)[100:161, 150:237].ravel()
+    keep = cells[np.random.RandomState(SEED).uniform(size=cells.size) < 0.5]
+    X, y = dem.data[keep], dem.target[keep]
+    cell = float(abs(dem.data[1, 0] - dem.data[0, 0]))
+    low, span = X.min(axis=0), np.ptp(X, axis=0)
+    return X, y, [(low[0] + 0.4 * span[0], low[1] + 0.35 * span[1], 16 * cell)]
+
+
+def terrain_holes():
+    """A synthetic terrain (1000 m, 20,000 points, noise 1 m) with holes of
+    80 and 160 m: ``(X, y, holes)``."""
+    X, y = make_terrain(20_000, extent=1000.0, noise=1.0, random_state=SEED)
+    return X, y, [(150.0, 600.0, 80.0), (500.0, 250.0, 160.0)]

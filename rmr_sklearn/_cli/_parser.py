@@ -91,13 +91,17 @@ def _positive(text):
     return value
 
 
-def _coverage(text):
+def _between_0_and_1(text, what, example=""):
     value = _number(text)
     if not 0 < value < 1:
         raise argparse.ArgumentTypeError(
-            f"must be a share strictly between 0 and 1, e.g. 0.9; got {text!r}"
+            f"must be {what} strictly between 0 and 1{example}; got {text!r}"
         )
     return value
+
+
+def _coverage(text):
+    return _between_0_and_1(text, "a share", ", e.g. 0.9")
 
 
 def _positive_or_auto(text):
@@ -114,12 +118,7 @@ def _non_negative_or_auto(text):
 
 
 def _fraction(text):
-    value = _number(text)
-    if not 0 < value < 1:
-        raise argparse.ArgumentTypeError(
-            f"must be a fraction strictly between 0 and 1; got {text!r}"
-        )
-    return value
+    return _between_0_and_1(text, "a fraction")
 
 
 def _mask_distance(text):

@@ -57,7 +57,7 @@ from rmr_sklearn._mapping import (
     weighted_mean_and_scale,
 )
 from rmr_sklearn._model import grid_axis, grid_points
-from rmr_sklearn._parallel import current_progress, thread_count
+from rmr_sklearn._parallel import blas_threads, current_progress, thread_count
 from rmr_sklearn._progress import report_step
 from rmr_sklearn._uncertainty import CalibratesPredictions, DelegatesCalibration
 
@@ -394,7 +394,9 @@ class RMRBase:
             return value
 
         report_step("choosing the weight scale")
-        best, _ = search_scale(score, plan.start, plan.ceiling)
+        best, _ = search_scale(
+            score, plan.start, plan.ceiling, n_threads=blas_threads()
+        )
         scale = best * plan.rescale
         if plan.is_whole(n_samples, n_components):
             # The search scored the fit's own problem: its penalty is known.

@@ -22,9 +22,10 @@ from contextlib import contextmanager
 from contextvars import ContextVar
 
 from joblib import effective_n_jobs
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController, threadpool_limits
 
 __all__ = [
+    "blas_threads",
     "current_progress",
     "map_in_threads",
     "reporting_progress",
@@ -36,6 +37,7 @@ _lock = threading.Lock()
 _holders = 0
 _limiter = None
 _control = None
+_blas_controller = None
 
 
 @contextmanager
@@ -62,6 +64,21 @@ def single_threaded_blas():
             if _holders == 0:
                 _control.submit(_limiter.restore_original_limits).result()
                 _limiter = None
+
+
+def blas_threads():
+    """The threads BLAS would use here and now: 1 inside
+    :func:`single_threaded_blas` (our worker threads) or under a user's
+    ``threadpool_limits``/``OMP_NUM_THREADS``, else the cores BLAS was given.
+    Work that runs single-threaded LAPACK routines on Python threads instead
+    (a weight-scale search's candidates) takes this many, so that it uses
+    the cores a threaded BLAS would, and no more."""
+    global _blas_controller
+    if _blas_controller is None:
+        # Finding the libraries takes milliseconds; their thread counts are
+        # read afresh on every call.
+        _blas_controller = ThreadpoolController().select(user_api="blas")
+    return max([1] + [lib.num_threads for lib in _blas_controller.lib_controllers])
 
 
 def thread_count(n_jobs, n_tasks, *, bytes_per_thread=0, available_bytes=None):

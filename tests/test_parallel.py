@@ -1,5 +1,7 @@
 """Tests of the thread and BLAS policy."""
 
+import subprocess
+import sys
 import threading
 
 import pytest
@@ -69,3 +71,19 @@ def test_map_in_threads_keeps_order(n_threads):
     assert map_in_threads(lambda x: x * x, range(7), n_threads) == [
         x * x for x in range(7)
     ]
+
+
+def test_blas_threads_follows_the_limits_in_place():
+    # In a fresh process: OpenBLAS may ignore a later change of its threads
+    # from another thread than the one that set them (the tests above do).
+    script = """
+from threadpoolctl import threadpool_limits
+from rmr_sklearn._parallel import blas_threads, single_threaded_blas
+with threadpool_limits(limits=1, user_api="blas"):
+    assert blas_threads() == 1
+with threadpool_limits(limits=2, user_api="blas"):
+    assert blas_threads() == 2
+with single_threaded_blas():
+    assert blas_threads() == 1
+"""
+    subprocess.run([sys.executable, "-c", script], check=True)

@@ -125,3 +125,40 @@ def test_search_scale_tries_the_half_step_under_its_ceiling():
     # Not when the best is well below the ceiling.
     best, tried = search_scale(lambda s: abs(np.log(s / 1.5)), 2.0, ceiling=50.0)
     assert best == pytest.approx(np.sqrt(2.0)) and len(tried) == 4
+
+
+@pytest.mark.parametrize(
+    "score, start, ceiling",
+    [
+        (lambda s: (np.log2(s) - 3.0) ** 2 + 1.0, 0.1, None),
+        (lambda s: (np.log2(s) - 3.0) ** 2 + 1.0, 64.0, None),
+        (lambda s: 1.0, 3.0, None),
+        (lambda s: 1.0 / s, 2.0, 5.0),
+        (lambda s: abs(np.log(s / 4.6)), 2.0, 5.0),
+    ],
+)
+@pytest.mark.parametrize("n_threads", [2, 3])
+def test_search_scale_on_threads_walks_as_one_thread(score, start, ceiling, n_threads):
+    one, tried_one = search_scale(score, start, ceiling)
+    many, tried_many = search_scale(score, start, ceiling, n_threads=n_threads)
+    assert many == one
+    # It scores what one thread scores, and at most a few scales ahead.
+    assert set(tried_one) <= set(tried_many)
+    assert len(tried_many) <= len(tried_one) + 2 * (n_threads - 1)
+    if ceiling is not None:
+        assert max(tried_many) <= ceiling
+
+
+def test_fit_chooses_the_same_on_one_and_two_threads():
+    from threadpoolctl import threadpool_limits
+
+    rng = np.random.RandomState(0)
+    X = rng.uniform(-3, 3, size=(700, 2))
+    y = np.sin(X[:, 0]) * np.cos(X[:, 1]) + 0.1 * rng.normal(size=700)
+    with threadpool_limits(limits=2, user_api="blas"):
+        two = RMRegressor(n_components=600, random_state=0).fit(X, y)
+    with threadpool_limits(limits=1, user_api="blas"):
+        one = RMRegressor(n_components=600, random_state=0).fit(X, y)
+    assert two.weight_scale_ == one.weight_scale_
+    assert two.alpha_ == pytest.approx(one.alpha_, rel=1e-9)
+    np.testing.assert_allclose(two.coef_, one.coef_, rtol=1e-7, atol=1e-9)

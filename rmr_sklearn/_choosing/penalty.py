@@ -28,11 +28,12 @@ Two criteria score a penalty:
 
 The eigendecompositions run on one BLAS thread: LAPACK's threaded ``eigh``
 was 6 to 25 times slower than one thread on this project's 2-core machines
-(n = 480 to 2000, ``benchmarks/bench_defaults.py``).
+(n = 480 to 2000, ``benchmarks/bench_defaults.py``). They are numpy's, which
+releases the GIL (scipy's LAPACK wrappers hold it), so that a weight-scale
+search scores candidates on the cores the single thread leaves idle.
 """
 
 import numpy as np
-from scipy import linalg
 
 from rmr_sklearn._choosing.costs import EIGH_COST, loo_cost
 from rmr_sklearn._mapping import block_sizes
@@ -103,7 +104,7 @@ def gcv_scores(stats, relative_alphas, fit_intercept, penalty_weights=None):
     """
     gram, cross, _, _ = weighted_system(stats, fit_intercept, penalty_weights)
     with single_threaded_blas():
-        eigenvalues, eigenvectors = linalg.eigh(gram, check_finite=False, driver="evd")
+        eigenvalues, eigenvectors = np.linalg.eigh(gram)
     lam = np.clip(eigenvalues, 0.0, None)[:, None]
     alphas = relative_alphas * max(float(lam[-1, 0]), np.finfo(np.float64).tiny)
     weights = (eigenvectors.T @ cross) ** 2  # (M, T)
@@ -184,9 +185,7 @@ def loo_scores(S, Y, sample_weight, relative_alphas, fit_intercept):
         A, residual, intercept_leverage = S * root[:, None], Y * root[:, None], 0.0
     dual = A.shape[0] <= A.shape[1]
     with single_threaded_blas():
-        eigenvalues, vectors = linalg.eigh(
-            A @ A.T if dual else A.T @ A, check_finite=False, driver="evd"
-        )
+        eigenvalues, vectors = np.linalg.eigh(A @ A.T if dual else A.T @ A)
         basis = vectors if dual else A @ vectors
     eigenvalues = np.clip(eigenvalues, 0.0, None)
     alphas = relative_alphas * max(float(eigenvalues[-1]), np.finfo(np.float64).tiny)

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rmr_sklearn._choosing.costs import EIGH_COST, loo_cost
+from rmr_sklearn._parallel import map_in_threads
 
 __all__ = [
     "SearchPlan",
@@ -92,7 +93,7 @@ def scale_ceiling(n_components, distribution, standardised_range):
     return _CEILING * n_components ** (1.0 / d) * _UNIFORM_RANGE / typical
 
 
-def search_scale(score, start, ceiling=None):
+def search_scale(score, start, ceiling=None, n_threads=1):
     """The weight scale, on a grid sqrt(2) apart through ``start``, that
     minimises ``score(scale)``: ``start`` and its neighbours, then steps in
     the direction that improves until one does not, never above
@@ -102,6 +103,10 @@ def search_scale(score, start, ceiling=None):
     0.8 M**(1/d) on the DEM's tiles, where the grid through the rule's
     0.7 M**(1/d) has no point).
 
+    With ``n_threads`` > 1 the scales the walk may need next are scored
+    together on that many threads (``score`` must be thread-safe); the walk
+    and its result are those of one thread, a few scales more are scored.
+
     Returns
     -------
     scale : float
@@ -110,20 +115,32 @@ def search_scale(score, start, ceiling=None):
     """
     tried = {}
 
-    def at(k):
-        scale = float(start * _SCALE_STEP**k)
-        if ceiling is not None and scale > ceiling * (1 + 1e-9):
+    def scale_at(k):
+        return float(start * _SCALE_STEP**k)
+
+    def allowed(k):
+        return ceiling is None or scale_at(k) <= ceiling * (1 + 1e-9)
+
+    def at(k, *ahead):
+        """The score at step k; when it is not known, the steps ``ahead``
+        (those the walk takes next if it goes on) are scored with it."""
+        if not allowed(k):
             return np.inf
-        if scale not in tried:
-            tried[scale] = score(scale)
-        return tried[scale]
+        if scale_at(k) not in tried:
+            batch = [scale_at(j) for j in (k, *ahead) if allowed(j)][:n_threads]
+            batch = [scale for scale in batch if scale not in tried]
+            values = map_in_threads(score, batch, len(batch))
+            tried.update(zip(batch, values, strict=True))
+        return tried[scale_at(k)]
 
     best_k = 0
+    at(0, 1, -1)
     for direction in (1, -1):
         k = 0
         while abs(k) < _MAX_STEPS:
             k += direction
-            if at(k) < at(best_k) * (1 - _IMPROVEMENT) or (
+            ahead = [k + step * direction for step in range(1, n_threads)]
+            if at(k, *ahead) < at(best_k) * (1 - _IMPROVEMENT) or (
                 at(k) < at(best_k) and not np.isfinite(at(best_k))
             ):
                 best_k = k

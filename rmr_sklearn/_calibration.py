@@ -219,24 +219,22 @@ def held_out_predictions(feature_map, group_stats, plan, rows, model, with_poste
         train = total.copy()
         for group in left_out:
             train = train - group_stats[group]
-        coef, intercept = solve_ridge(
-            train,
-            model["alpha"],
-            solver=model["solver"],
-            fit_intercept=model["fit_intercept"],
-            penalty_weights=model["penalty_weights"],
-        )
+        solution = (model["alpha"], model["fit_intercept"], model["penalty_weights"])
+        if with_posterior:
+            # One factorisation gives the solution and the posterior (the
+            # solution of any closed-form solver: the system is the same).
+            coef, intercept, posterior = RidgePosterior.solved(train, *solution)
+        else:
+            coef, intercept = solve_ridge(
+                train,
+                model["alpha"],
+                solver=model["solver"],
+                fit_intercept=model["fit_intercept"],
+                penalty_weights=model["penalty_weights"],
+            )
         S = feature_map(X).astype(np.float64)
         predictions.append(S @ coef + intercept)
         if with_posterior:
-            posterior = RidgePosterior(
-                train,
-                coef,
-                intercept,
-                model["alpha"],
-                model["fit_intercept"],
-                model["penalty_weights"],
-            )
             stds.append(np.sqrt(posterior.variance(S)))
     return predictions, stds
 

@@ -367,6 +367,13 @@ def residual_sum_of_squares(stats, coef, intercept):
     return np.maximum(sse, 0.0)
 
 
+def _penalty_diagonal(alpha, penalty_weights, n_components):
+    """The penalty of each coefficient, ``alpha * w`` (w ones when None)."""
+    weights = 1.0 if penalty_weights is None else penalty_weights
+    penalty = alpha * np.asarray(weights, dtype=np.float64)
+    return np.broadcast_to(penalty, (n_components,))
+
+
 class RidgePosterior:
     """The Bayesian reading of a ridge model solved from ``stats``.
 
@@ -393,26 +400,58 @@ class RidgePosterior:
         self, stats, coef, intercept, alpha, fit_intercept, penalty_weights=None
     ):
         gram, _, _ = centered_system(stats, fit_intercept)
-        penalty = alpha * (1.0 if penalty_weights is None else penalty_weights)
-        system = gram + np.diag(np.broadcast_to(penalty, gram.shape[:1]))
-        # A whitening W of the precision, |sᵀ W|² = sᵀ (G + alpha I)⁻¹ s: the
-        # inverse Cholesky factor, or for a singular system (alpha = 0) the
-        # pseudo-inverse's, the null directions given none as in the solve.
+        penalty = _penalty_diagonal(alpha, penalty_weights, gram.shape[0])
+        self._whiten(gram, penalty)
+        self._finish(stats, coef, intercept, penalty, fit_intercept)
+
+    @classmethod
+    def solved(cls, stats, alpha, fit_intercept, penalty_weights=None):
+        """The ridge solution of ``stats`` and its posterior, from one
+        factorisation: ``coef = W Wᵀ c`` with W the posterior's whitening,
+        which is :func:`solve_ridge`'s solution (the minimum-norm one for a
+        singular system, as its fallback gives).
+
+        Returns
+        -------
+        coef : ndarray of shape (M, T)
+        intercept : ndarray of shape (T,)
+        posterior : RidgePosterior
+        """
+        gram, cross, intercept_of = centered_system(stats, fit_intercept)
+        penalty = _penalty_diagonal(alpha, penalty_weights, gram.shape[0])
+        posterior = cls.__new__(cls)
+        whitening = posterior._whiten(gram, penalty)
+        coef = whitening @ (whitening.T @ cross)
+        intercept = intercept_of(coef)
+        posterior._finish(stats, coef, intercept, penalty, fit_intercept)
+        return coef, intercept, posterior
+
+    def _whiten(self, gram, penalty):
+        """Set and return a whitening W of the precision G + P,
+        ``|sᵀ W|² = sᵀ (G + P)⁻¹ s``: the inverse Cholesky factor, or for a
+        singular system (alpha = 0) the pseudo-inverse's, the null
+        directions given none as in the solve."""
+        system = gram + np.diag(penalty)
         try:
             factor = linalg.cholesky(system, lower=True, check_finite=False)
             self._whitening = linalg.solve_triangular(
                 factor, np.eye(system.shape[0]), lower=True, check_finite=False
             ).T
-            rank = system.shape[0]
+            self._rank = system.shape[0]
         except linalg.LinAlgError:
             eigenvalues, eigenvectors = linalg.eigh(system, check_finite=False)
             kept = eigenvalues > _null_space_cutoff(eigenvalues)
             self._whitening = eigenvectors[:, kept] / np.sqrt(eigenvalues[kept])
-            rank = int(kept.sum())
+            self._rank = int(kept.sum())
+        return self._whitening
+
+    def _finish(self, stats, coef, intercept, penalty, fit_intercept):
+        """The degrees of freedom, the noise variance and the intercept's
+        share, once the whitening is set."""
         # trace(G (G + P)⁻¹) = rank - trace(P (G + P)⁻¹), P the penalty's
         # diagonal; (G + P)⁻¹'s diagonal is the whitening's squared rows.
         inverse_diagonal = np.sum(self._whitening**2, axis=1)
-        dof = rank - float(np.sum(penalty * inverse_diagonal)) + fit_intercept
+        dof = self._rank - float(np.sum(penalty * inverse_diagonal)) + fit_intercept
         sse = residual_sum_of_squares(stats, coef, intercept)
         self.noise_variance = sse / max(stats.sum_w - dof, 1.0)
         self._fit_intercept = fit_intercept

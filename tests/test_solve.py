@@ -160,6 +160,34 @@ def test_posterior_of_a_singular_system(features):
     assert np.isfinite(posterior.variance(S[:3])).all()
 
 
+@pytest.mark.parametrize("fit_intercept", [True, False])
+@pytest.mark.parametrize("weighted", [False, True])
+def test_solved_posterior_is_the_solve_and_its_posterior(
+    features, fit_intercept, weighted
+):
+    from rmr_sklearn._solve import RidgePosterior
+
+    S, _, stats = features
+    weights = np.linspace(0.5, 20.0, S.shape[1]) if weighted else None
+    coef, intercept, posterior = RidgePosterior.solved(
+        stats, 0.3, fit_intercept, weights
+    )
+    expected = solve_ridge(
+        stats, 0.3, fit_intercept=fit_intercept, penalty_weights=weights
+    )
+    np.testing.assert_allclose(coef, expected[0], rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(intercept, expected[1], rtol=1e-10)
+    separate = RidgePosterior(stats, *expected, 0.3, fit_intercept, weights)
+    np.testing.assert_allclose(posterior.noise_variance, separate.noise_variance)
+    np.testing.assert_allclose(posterior.variance(S[:9]), separate.variance(S[:9]))
+    # A singular system: the minimum-norm solution, as solve_ridge's fallback.
+    few = _summed(S[:10], S[:10, :2], lambda block: block)
+    coef, intercept, _ = RidgePosterior.solved(few, 0.0, True)
+    with pytest.warns(linalg.LinAlgWarning):
+        expected = solve_ridge(few, 0.0)
+    np.testing.assert_allclose(coef, expected[0], rtol=1e-6, atol=1e-8)
+
+
 def test_per_feature_penalties_are_the_weighted_ridge(features):
     S, Y, stats = features
     weights = np.linspace(0.5, 20.0, S.shape[1])

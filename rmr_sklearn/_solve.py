@@ -18,6 +18,7 @@ import warnings
 
 import numpy as np
 from scipy import linalg
+from scipy.linalg import lapack
 
 __all__ = [
     "CLOSED_FORM_SOLVERS",
@@ -434,9 +435,11 @@ class RidgePosterior:
         system = gram + np.diag(penalty)
         try:
             factor = linalg.cholesky(system, lower=True, check_finite=False)
-            self._whitening = linalg.solve_triangular(
-                factor, np.eye(system.shape[0]), lower=True, check_finite=False
-            ).T
+            # The triangular inverse: a third of a triangular solve of I.
+            inverse, info = lapack.dtrtri(factor, lower=1)
+            if info != 0:
+                raise linalg.LinAlgError("singular factor")
+            self._whitening = np.tril(inverse).T
             self._rank = system.shape[0]
         except linalg.LinAlgError:
             eigenvalues, eigenvectors = linalg.eigh(system, check_finite=False)

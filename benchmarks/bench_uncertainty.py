@@ -151,8 +151,11 @@ def measure(name, data, model_name):
         )
     every = np.concatenate([row["residual"] for row in rows])
     every_std = np.concatenate([row["std"] for row in rows])
-    print(f"all held-out points: top-10% std share {top_share(every_std, every):.1%}")
+    every_share = top_share(every_std, every)
+    print(f"all held-out points: top-10% std share {every_share:.1%}")
     print()
+    # What holds for the data set as a whole, kept on its gaps' row.
+    rows[0].update(all_top10=every_share, calibrate_ratio=calibrate_s / fit_s)
     return rows
 
 
@@ -185,11 +188,17 @@ def verdicts(rows, model_name):
         ("90% covers 85-95% at gaps", [0.85 <= r["cov90"] <= 0.95 for r in gap_rows]),
         ("90% covers >= 80% in holes", [r["cov90"] >= 0.8 for r in hole_rows]),
         ("width <= 1.5x oracle", [r["width"] <= 1.5 * r["oracle"] for r in gap_rows]),
+        # The issue's ranking: the 10% of all held-out points (gaps and
+        # holes) with the largest std. At the gaps alone it is stricter, and
+        # cannot be met where their errors are the noise itself (the
+        # synthetic terrain: a constant std's 10%).
+        ("top-10% std >= 30%, held out", [r["all_top10"] >= 0.3 for r in gap_rows]),
         ("top-10% std >= 30% at gaps", [r["top10"] >= 0.3 for r in gap_rows]),
+        ("calibrate <= 3x the fit", [r["calibrate_ratio"] <= 3 for r in gap_rows]),
     ]
     for label, passed in checks:
         verdict = "PASS" if all(passed) else "FAIL"
-        print(f"{label:<30} {sum(passed)} of {len(passed)}: {verdict}")
+        print(f"{label:<32} {sum(passed)} of {len(passed)}: {verdict}")
 
 
 def main():

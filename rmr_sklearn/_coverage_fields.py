@@ -30,11 +30,12 @@ __all__ = [
 # mean as if it held this many more at that mean.
 LOCAL_POINTS = 30
 LOCAL_PRIOR = 10.0
-# The scale is that RMS ratio to this power: a monotone transform ranks the
-# errors alike, and a tempered one keeps the mean std near the RMSE (a std
-# that varies as much as the errors' RMS has a mean well below it: 0.63 of
-# the RMSE at planet's gaps).
-LOCAL_EXPONENT = 0.5
+# The scale is that RMS ratio to this power: a tempered one keeps the mean
+# std near the RMSE (a std that varies as much as the errors' RMS has a mean
+# well below it: 0.63 of the RMSE at planet's gaps, 0.70 at the power 0.5)
+# and still ranks the errors (at 0.35: mean std 0.75 of the RMSE there, and
+# the 10% largest stds held 61% of the gaps' squared error, 62% at 0.5).
+LOCAL_EXPONENT = 0.35
 # The posterior std of a grid is evaluated on at most this many points per
 # axis and interpolated: it is smooth, and per point it costs M² a point.
 COARSE_GRID_POINTS = 32

@@ -219,11 +219,12 @@ def held_out_predictions(feature_map, group_stats, plan, rows, model, with_poste
         train = total.copy()
         for group in left_out:
             train = train - group_stats[group]
-        solution = (model["alpha"], model["fit_intercept"], model["penalty_weights"])
         if with_posterior:
             # One factorisation gives the solution and the posterior (the
             # solution of any closed-form solver: the system is the same).
-            coef, intercept, posterior = RidgePosterior.solved(train, *solution)
+            coef, intercept, posterior = RidgePosterior.solved(
+                train, model["alpha"], model["fit_intercept"], model["penalty_weights"]
+            )
         else:
             coef, intercept = solve_ridge(
                 train,

@@ -66,6 +66,14 @@ MIN_BLOCK_ROWS = 10
 BLOCK_LEVELS = np.linspace(0.5, 0.99, 50)
 # Beyond the table, the variance ratio grows as distance**power.
 _DEFAULT_POWER, _MAX_POWER = 2.0, 4.0
+# Away from the data the error grows faster than the posterior std: over the
+# held-out blocks (of the seed-0 synthetic terrain, TiledRMR) the RMS
+# residual went from 0.5 to 3.5 times the blocks' mean posterior std as that
+# grew 5-fold (Spearman 0.84 between the two). So beyond ``near`` the std is a power of
+# the posterior's, fitted over the blocks where there are this many, the
+# power at least 1 and at most _MAX_STD_POWER.
+MIN_POWER_BLOCKS = 8
+_MAX_STD_POWER = 2.5
 
 
 @dataclass(frozen=True)
@@ -297,6 +305,10 @@ class UncertaintyCalibration:
     hole_near : float or None
         The distances it was fitted on are :func:`hole_scaled` beyond this
         (the ``near`` of the gaps); None, raw distances.
+    std_power, std_reference : ndarray of shape (T,) or None
+        Beyond ``near`` the (posterior std * local scale) enters as
+        ``reference * (base / reference)**g``, g rising from 1 at ``near`` to
+        ``std_power`` at twice it (see :func:`_powered`); None, as it is.
     """
 
     knots: np.ndarray
@@ -312,6 +324,8 @@ class UncertaintyCalibration:
     field_cell: float = 0.0
     block_quantiles: np.ndarray | None = None
     hole_near: float | None = None
+    std_power: np.ndarray | None = None
+    std_reference: np.ndarray | None = None
 
     def local_scale(self, X):
         """The local scale of the residuals at rows X (n, 2), (n,)."""
@@ -336,11 +350,13 @@ class UncertaintyCalibration:
         """The calibrated std from the posterior std (..., T), or None when
         it is not a feature, the distance (...) and the local scale (...)."""
         scale = np.sqrt(self.ratio(distance))
+        base = np.ones_like(scale) if posterior_std is None else posterior_std
         if local_scale is not None:
-            scale = scale * np.asarray(local_scale)[..., None]
-        if posterior_std is None:
-            return scale
-        return np.asarray(posterior_std) * scale
+            base = base * np.asarray(local_scale)[..., None]
+        powered = _powered(
+            base, distance, self.near, self.std_power, self.std_reference
+        )
+        return powered * scale
 
     def quantile(self, coverage):
         """The conformal quantile of each class at ``coverage``, (2, T): the
@@ -441,6 +457,8 @@ def fit_calibration(
     block = None if block is None else np.asarray(block)[kept]
     base = np.ones_like(residuals) if posterior_std is None else posterior_std[kept]
     base = np.maximum(base * local_scale[:, None], 1e-300)
+    std_power, std_reference = _std_power(residuals, base, distance > near, block)
+    base = _powered(base, distance, near, std_power, std_reference)
     z2 = (residuals / base) ** 2
     bins = _distance_bins(distance, near)
     knots = np.array([distance[rows].mean() for rows in bins])
@@ -478,6 +496,8 @@ def fit_calibration(
         cell,
         _block_quantiles(scores, distance > near, block),
         hole_near,
+        std_power,
+        std_reference,
     )
 
 
@@ -498,6 +518,55 @@ def _block_factor(z2, far, block):
         return np.ones(z2.shape[1])
     pooled = z2[far].mean(axis=0)
     return np.maximum(np.quantile(np.array(means), BLOCK_SHARE, axis=0) / pooled, 1.0)
+
+
+def _std_power(residuals, base, far, block):
+    """``(power, reference)``, each (T,): the slope of the held-out blocks'
+    log RMS residual on their log geometric-mean ``base`` (the posterior std
+    times the local scale) over their far rows, clipped to
+    ``[1, _MAX_STD_POWER]``, and that geometric mean over all far rows;
+    ``(None, None)`` for fewer than ``MIN_POWER_BLOCKS`` blocks of
+    ``MIN_BLOCK_ROWS`` far rows or more."""
+    if block is None:
+        return None, None
+    labels = [
+        label
+        for label in np.unique(block[far])
+        if np.count_nonzero(far & (block == label)) >= MIN_BLOCK_ROWS
+    ]
+    if len(labels) < MIN_POWER_BLOCKS:
+        return None, None
+    log_rms = np.log(
+        [np.sqrt(np.mean(residuals[far & (block == b)] ** 2, axis=0)) for b in labels]
+    )
+    log_base = np.array([np.log(base[far & (block == b)]).mean(axis=0) for b in labels])
+    power = np.ones(base.shape[1])
+    for t in range(base.shape[1]):
+        spread = log_base[:, t] - log_base[:, t].mean()
+        if np.sum(spread**2) > 0 and np.all(np.isfinite(log_rms[:, t])):
+            slope = np.sum(spread * (log_rms[:, t] - log_rms[:, t].mean()))
+            power[t] = slope / np.sum(spread**2)
+    reference = np.exp(np.log(base[far]).mean(axis=0))
+    return np.clip(power, 1.0, _MAX_STD_POWER), reference
+
+
+def _powered(base, distance, near, power, reference):
+    """``base`` (..., T) beyond ``near``: ``reference * (base /
+    reference)**g``, the exponent g rising linearly from 1 at ``near`` to
+    ``power`` at twice ``near`` (``base`` itself when ``power`` is None)."""
+    if power is None:
+        return base
+    base = np.asarray(base, dtype=np.float64)
+    d = np.broadcast_to(np.asarray(distance, dtype=np.float64), base.shape[:-1])
+    far = d > near
+    if not far.any():
+        return base
+    # Only the far points change (on a grid, mostly few of them).
+    ramp = np.clip((d[far] - near) / max(near, np.finfo(np.float64).tiny), 0.0, 1.0)
+    exponent = 1.0 + (np.asarray(power) - 1.0) * ramp[:, None]
+    powered = base.copy()
+    powered[far] = reference * (base[far] / reference) ** exponent
+    return powered
 
 
 def _block_quantiles(scores, far, block):

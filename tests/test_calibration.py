@@ -169,6 +169,39 @@ def test_far_interval_covers_holes_like_the_held_out_blocks():
     assert np.mean(covered) < 0.995
 
 
+@pytest.mark.parametrize("growth", [1.0, 2.0])
+def test_far_std_grows_as_the_blocks_show_with_the_posterior(growth):
+    # Far from the data, blocks whose error grows as the posterior std to
+    # the power `growth`: the std follows it (a power of 2 is learned and
+    # used), and a linear growth keeps the posterior's own scale.
+    rng = np.random.RandomState(0)
+    n_blocks, per_block = 30, 60
+    block = np.repeat(np.arange(n_blocks), per_block)
+    posterior_of_block = np.exp(rng.uniform(np.log(0.5), np.log(4.0), n_blocks))
+    posterior = posterior_of_block[block][:, None]
+    residuals = posterior**growth * rng.normal(size=(len(block), 1))
+    distance = np.full(len(block), 10.0)
+    calibration = fit_calibration(residuals, posterior, distance, near=1.0, block=block)
+    assert calibration.std_power[0] == pytest.approx(growth, abs=0.15)
+    std = calibration.std(posterior, distance)[:, 0]
+    rms = np.sqrt(np.bincount(block, residuals[:, 0] ** 2) / per_block)
+    # The std of each block against its RMS residual, over blocks: flat.
+    ratio = std[::per_block] / rms
+    assert np.ptp(np.log(ratio)) < np.log(2.0)
+    # Near the data the posterior enters as it is.
+    pair = posterior[[0, per_block]]
+    near = calibration.std(pair, np.array([0.5, 0.5]))[:, 0]
+    assert near[1] / near[0] == pytest.approx(pair[1, 0] / pair[0, 0])
+
+
+def test_too_few_blocks_fit_no_power_of_the_posterior():
+    residuals, posterior, distance, _ = synthetic_residuals()
+    calibration = fit_calibration(
+        residuals, posterior, distance, near=1.0, block=np.zeros(len(distance), int)
+    )
+    assert calibration.std_power is None and calibration.std_reference is None
+
+
 def test_calibration_pickles_and_near_distance():
     residuals, posterior, distance, _ = synthetic_residuals(600)
     calibration = fit_calibration(residuals, posterior, distance, near=1.0)

@@ -1,10 +1,12 @@
-"""The hole scenarios shared by ``bench_holes.py`` and ``bench_uncertainty.py``:
-terrains with square holes cut out, and how their rows are split into
-training rows, gaps and holes."""
+"""The hole scenarios shared by ``bench_holes.py``, ``bench_uncertainty.py``
+and ``bench_hole_fill.py``: terrains with square holes cut out, and how their
+rows are split into training rows, gaps and holes."""
+
+from pathlib import Path
 
 import numpy as np
 
-from rmr_sklearn.datasets import load_jacksboro_dem, make_terrain
+from rmr_sklearn.datasets import load_jacksboro_dem, load_xyz, make_terrain
 
 SEED = 0
 GAP_SHARE = 0.1
@@ -68,3 +70,23 @@ def terrain_holes():
     80 and 160 m: ``(X, y, holes)``."""
     X, y = make_terrain(20_000, extent=1000.0, noise=1.0, random_state=SEED)
     return X, y, [(150.0, 600.0, 80.0), (500.0, 250.0, 160.0)]
+
+
+def terrain_seed_hole(seed):
+    """The issue's synthetic terrain (1000 m, 20,000 points) at ``seed``, with
+    one 160 m hole at a corner drawn from the seed: ``(X, y, holes)``."""
+    X, y = make_terrain(20_000, extent=1000.0, random_state=seed)
+    corner = np.random.RandomState(seed).uniform(100.0, 740.0, 2)
+    return X, y, [(corner[0], corner[1], 160.0)]
+
+
+def planet_hole(path):
+    """The planet data at ``path`` with a square hole of a tenth of its
+    extent near its centre: ``(X, y, holes)``; None when the file is absent."""
+    if not Path(path).is_file():
+        return None
+    planet = load_xyz(path)
+    X, y = planet.data, planet.target
+    low, span = X.min(axis=0), np.ptp(X, axis=0)
+    side = 0.1 * float(span.max())
+    return X, y, [(low[0] + 0.45 * span[0], low[1] + 0.45 * span[1], side)]

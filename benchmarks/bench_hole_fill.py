@@ -22,32 +22,23 @@ import warnings
 
 import numpy as np
 from _common import DEFAULT_PLANET
-from _holes import SEED, cut, dem_holes, dem_window_hole, terrain_holes
+from _holes import (
+    SEED,
+    cut,
+    dem_holes,
+    dem_window_hole,
+    planet_hole,
+    terrain_holes,
+    terrain_seed_hole,
+)
 from scipy import sparse
 from scipy.interpolate import RegularGridInterpolator, griddata
 from scipy.sparse.linalg import spsolve
 from scipy.spatial import cKDTree
 
 from rmr_sklearn import TiledRMR
-from rmr_sklearn.datasets import load_xyz, make_terrain
 
 RASTER_CELLS = 256
-
-
-def terrain_seed(seed):
-    X, y = make_terrain(20_000, extent=1000.0, random_state=seed)
-    corner = np.random.RandomState(seed).uniform(100.0, 740.0, 2)
-    return X, y, [(corner[0], corner[1], 160.0)]
-
-
-def planet():
-    if not DEFAULT_PLANET.is_file():
-        return None
-    data = load_xyz(DEFAULT_PLANET)
-    X, y = data.data, data.target
-    low, span = X.min(axis=0), np.ptp(X, axis=0)
-    side = 0.1 * float(span.max())
-    return X, y, [(low[0] + 0.45 * span[0], low[1] + 0.45 * span[1], side)]
 
 
 def grid_laplacian(nx, ny):
@@ -130,8 +121,8 @@ def main():
         "dem": dem_holes,
         "window": dem_window_hole,
         "terrain": terrain_holes,
-        "planet": planet,
-        **{f"terrain-{s}": (lambda s=s: terrain_seed(s)) for s in (0, 1, 2)},
+        "planet": lambda: planet_hole(DEFAULT_PLANET),
+        **{f"terrain-{s}": (lambda s=s: terrain_seed_hole(s)) for s in (0, 1, 2)},
     }
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--only", nargs="+", choices=list(scenarios))

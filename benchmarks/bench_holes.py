@@ -56,13 +56,19 @@ from pathlib import Path
 
 import numpy as np
 from _common import DEFAULT_PLANET
-from _holes import SEED, cut, dem_holes, dem_window_hole, terrain_holes
+from _holes import (
+    SEED,
+    cut,
+    dem_holes,
+    dem_window_hole,
+    planet_hole,
+    terrain_holes,
+)
 from scipy.interpolate import RBFInterpolator, griddata
 from sklearn.neighbors import KNeighborsRegressor
 
 from rmr_sklearn import BlockKFold, RMRegressor, RMRegressorCV, TiledRMR
 from rmr_sklearn._choosing.scoring import best_candidate
-from rmr_sklearn.datasets import load_xyz
 
 BLOCKS_PER_SIDE = 8
 TWO_BLOCKS = (500, 1500)
@@ -255,12 +261,7 @@ def terrain_scenario(settings):
 
 
 def planet_scenario(path, settings):
-    planet = load_xyz(path)
-    X, y = planet.data, planet.target
-    low, span = X.min(axis=0), np.ptp(X, axis=0)
-    side = 0.1 * float(span.max())
-    holes = [(low[0] + 0.45 * span[0], low[1] + 0.45 * span[1], side)]
-    return run_scenario("planet", X, y, holes, settings)
+    return run_scenario("planet", *planet_hole(path), settings)
 
 
 def main():

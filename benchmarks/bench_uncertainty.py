@@ -28,16 +28,23 @@ same rows. By model and region (the gaps, each hole):
 import argparse
 import time
 import warnings
-from pathlib import Path
 
 import numpy as np
 from _common import DEFAULT_PLANET
-from _holes import SEED, cut, dem_holes, dem_window_hole, terrain_holes
+from _holes import (
+    SEED,
+    cut,
+    dem_holes,
+    dem_window_hole,
+    planet_hole,
+    terrain_holes,
+    terrain_seed_hole,
+)
 from scipy.spatial import cKDTree
 from scipy.stats import spearmanr
 
 from rmr_sklearn import RMRegressor, TiledRMR
-from rmr_sklearn.datasets import load_xyz, make_terrain
+from rmr_sklearn.datasets import make_terrain
 
 COVERAGE = 0.9
 GRID_SIDE = 2000
@@ -45,28 +52,6 @@ MODELS = {
     "RMRegressor": lambda: RMRegressor(random_state=SEED),
     "TiledRMR": lambda: TiledRMR(random_state=SEED),
 }
-
-
-def terrain_seed_scenario(seed):
-    def scenario():
-        X, y = make_terrain(20_000, extent=1000.0, random_state=seed)
-        corner = np.random.RandomState(seed).uniform(100.0, 740.0, 2)
-        return X, y, [(corner[0], corner[1], 160.0)]
-
-    return scenario
-
-
-def planet_scenario(path):
-    def scenario():
-        if not Path(path).is_file():
-            return None
-        planet = load_xyz(path)
-        X, y = planet.data, planet.target
-        low, span = X.min(axis=0), np.ptp(X, axis=0)
-        side = 0.1 * float(span.max())
-        return X, y, [(low[0] + 0.45 * span[0], low[1] + 0.45 * span[1], side)]
-
-    return scenario
 
 
 def top_share(std, residual, share=0.1):
@@ -205,11 +190,11 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--planet", default=str(DEFAULT_PLANET))
     scenarios = {
-        "planet": planet_scenario(parser.parse_known_args()[0].planet),
+        "planet": lambda: planet_hole(parser.parse_known_args()[0].planet),
         "dem": dem_holes,
         "window": dem_window_hole,
         "terrain": terrain_holes,
-        **{f"terrain-{s}": terrain_seed_scenario(s) for s in (0, 1, 2)},
+        **{f"terrain-{s}": (lambda s=s: terrain_seed_hole(s)) for s in (0, 1, 2)},
     }
     parser.add_argument("--only", nargs="+", choices=[*scenarios, "grid"])
     parser.add_argument("--models", nargs="+", choices=list(MODELS), default=MODELS)

@@ -440,21 +440,21 @@ class RidgePosterior:
             if info != 0:
                 raise linalg.LinAlgError("singular factor")
             self._whitening = np.tril(inverse).T
-            self._rank = system.shape[0]
         except linalg.LinAlgError:
             eigenvalues, eigenvectors = linalg.eigh(system, check_finite=False)
             kept = eigenvalues > _null_space_cutoff(eigenvalues)
             self._whitening = eigenvectors[:, kept] / np.sqrt(eigenvalues[kept])
-            self._rank = int(kept.sum())
         return self._whitening
 
     def _finish(self, stats, coef, intercept, penalty, fit_intercept):
         """The degrees of freedom, the noise variance and the intercept's
         share, once the whitening is set."""
         # trace(G (G + P)⁻¹) = rank - trace(P (G + P)⁻¹), P the penalty's
-        # diagonal; (G + P)⁻¹'s diagonal is the whitening's squared rows.
+        # diagonal; (G + P)⁻¹'s diagonal is the whitening's squared rows, and
+        # the rank its number of columns.
+        rank = self._whitening.shape[1]
         inverse_diagonal = np.sum(self._whitening**2, axis=1)
-        dof = self._rank - float(np.sum(penalty * inverse_diagonal)) + fit_intercept
+        dof = rank - float(np.sum(penalty * inverse_diagonal)) + fit_intercept
         sse = residual_sum_of_squares(stats, coef, intercept)
         self.noise_variance = sse / max(stats.sum_w - dof, 1.0)
         self._fit_intercept = fit_intercept

@@ -507,13 +507,7 @@ def _block_factor(z2, far, block):
     is than the mean over all far rows, (T,), at least 1: a hole's errors
     move together, so its std is calibrated against the worse blocks, not
     the average one."""
-    if block is None:
-        return np.ones(z2.shape[1])
-    means = [
-        z2[far & (block == label)].mean(axis=0)
-        for label in np.unique(block[far])
-        if np.count_nonzero(far & (block == label)) >= MIN_BLOCK_ROWS
-    ]
+    means = [z2[rows].mean(axis=0) for rows in _far_blocks(far, block)]
     if len(means) < 3:
         return np.ones(z2.shape[1])
     pooled = z2[far].mean(axis=0)
@@ -527,19 +521,11 @@ def _std_power(residuals, base, far, block):
     ``[1, _MAX_STD_POWER]``, and that geometric mean over all far rows;
     ``(None, None)`` for fewer than ``MIN_POWER_BLOCKS`` blocks of
     ``MIN_BLOCK_ROWS`` far rows or more."""
-    if block is None:
+    blocks = _far_blocks(far, block)
+    if len(blocks) < MIN_POWER_BLOCKS:
         return None, None
-    labels = [
-        label
-        for label in np.unique(block[far])
-        if np.count_nonzero(far & (block == label)) >= MIN_BLOCK_ROWS
-    ]
-    if len(labels) < MIN_POWER_BLOCKS:
-        return None, None
-    log_rms = np.log(
-        [np.sqrt(np.mean(residuals[far & (block == b)] ** 2, axis=0)) for b in labels]
-    )
-    log_base = np.array([np.log(base[far & (block == b)]).mean(axis=0) for b in labels])
+    log_rms = np.log([np.sqrt(np.mean(residuals[b] ** 2, axis=0)) for b in blocks])
+    log_base = np.array([np.log(base[rows]).mean(axis=0) for rows in blocks])
     power = np.ones(base.shape[1])
     for t in range(base.shape[1]):
         spread = log_base[:, t] - log_base[:, t].mean()
@@ -573,14 +559,20 @@ def _block_quantiles(scores, far, block):
     """Each block's quantiles at ``BLOCK_LEVELS`` of its far rows' scores,
     (n_blocks, n_levels, T), for the blocks of ``MIN_BLOCK_ROWS`` far rows
     or more; None for fewer than 3 such blocks."""
-    if block is None:
-        return None
-    tables = []
-    for label in np.unique(block[far]):
-        rows = far & (block == label)
-        if rows.sum() >= MIN_BLOCK_ROWS:
-            tables.append(np.quantile(scores[rows], BLOCK_LEVELS, axis=0))
+    tables = [
+        np.quantile(scores[rows], BLOCK_LEVELS, axis=0)
+        for rows in _far_blocks(far, block)
+    ]
     return np.stack(tables) if len(tables) >= 3 else None
+
+
+def _far_blocks(far, block):
+    """The rows (boolean masks) of each held-out block with ``MIN_BLOCK_ROWS``
+    far rows or more, in the blocks' order; none when ``block`` is None."""
+    if block is None:
+        return []
+    masks = (far & (block == label) for label in np.unique(block[far]))
+    return [rows for rows in masks if np.count_nonzero(rows) >= MIN_BLOCK_ROWS]
 
 
 def _ratio(knots, ratios, power, distance):

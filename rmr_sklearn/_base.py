@@ -147,7 +147,9 @@ class TrainingData:
     (for a later dask batch, once its values have been checked).
     ``chosen_penalties`` maps a weight scale to the "auto" penalty that the
     scale search chose for it (on these rows and features, or on a smaller
-    problem of the same kind, scaled to them).
+    problem of the same kind, scaled to them); ``penalty_hints`` to the
+    search's penalty scaled to the fit, where the fit chooses its own by
+    leave-one-out, from there.
     """
 
     X: object
@@ -161,6 +163,7 @@ class TrainingData:
     sum_w: float | None = None
     box: np.ndarray | None = None
     chosen_penalties: dict = field(default_factory=dict)
+    penalty_hints: dict = field(default_factory=dict)
 
     @property
     def n_samples(self):
@@ -398,6 +401,7 @@ class RMRBase:
             score, plan.start, plan.ceiling, n_threads=blas_threads()
         )
         scale = best * plan.rescale
+        transferred = penalties[best] * n_components / plan.n_components
         if plan.is_whole(n_samples, n_components):
             # The search scored the fit's own problem: its penalty is known.
             data.chosen_penalties[scale] = penalties[best]
@@ -411,9 +415,10 @@ class RMRBase:
             # test R² moved by -0.0009 to +0.006 against choosing it again;
             # on fewer rows, where leave-one-out chooses it again cheaply,
             # the moves were larger both ways (-0.065 to +0.07).
-            data.chosen_penalties[scale] = (
-                penalties[best] * n_components / plan.n_components
-            )
+            data.chosen_penalties[scale] = transferred
+        else:
+            # Leave-one-out chooses it again, walking its grid from there.
+            data.penalty_hints[scale] = transferred
         return scale
 
     @staticmethod

@@ -505,12 +505,23 @@ class RMRegressor(
 
     # -- fitting ------------------------------------------------------------
 
-    def _solved(self, mapping, stats, single_target, domain, *, rows=None, alpha=None):
+    def _solved(
+        self,
+        mapping,
+        stats,
+        single_target,
+        domain,
+        *,
+        rows=None,
+        alpha=None,
+        near=None,
+    ):
         """The closed-form model of ``stats``: the penalty ``alpha``, or
         this estimator's (for "auto" chosen by leave-one-out on ``rows``,
-        ``(X, Y, sample_weight)`` of the rows summed, when given and few;
-        else by GCV on the statistics), then solved. The one solve of every
-        fit, partial_fit and hook."""
+        ``(X, Y, sample_weight)`` of the rows summed, when given and few,
+        from the penalty ``near`` when known; else by GCV on the
+        statistics), then solved. The one solve of every fit, partial_fit
+        and hook."""
         report_step(
             "choosing the penalty and solving"
             if alpha is None and self.alpha == "auto"
@@ -525,6 +536,7 @@ class RMRegressor(
                 self.fit_intercept,
                 rows=rows,
                 penalty_weights=penalty_weights,
+                near=near,
             )
         return solved_model(
             mapping,
@@ -588,7 +600,13 @@ class RMRegressor(
         if domain is None:
             domain = self._domain_for(data)
         return self._solved(
-            mapping, stats, data.single_target, domain, rows=rows, alpha=alpha
+            mapping,
+            stats,
+            data.single_target,
+            domain,
+            rows=rows,
+            alpha=alpha,
+            near=data.penalty_hints.get(mapping.weight_scale_),
         )
 
     # -- public API ---------------------------------------------------------

@@ -13,6 +13,7 @@ from rmr_sklearn._choosing.penalty import (
     distinct_rows,
     gcv_scores,
     loo_scores,
+    loo_walk,
     penalty_rows,
 )
 from rmr_sklearn._mapping import RandomMappingFeatures, feature_map_of
@@ -102,6 +103,38 @@ def test_loo_scores_equal_sklearn_ridge_leaving_each_row_out(
             )
             sse += weights[i] * (Y[i] - ridge.predict(S[i : i + 1])[0]) ** 2
         assert score == pytest.approx(np.mean(sse / totals), rel=1e-7)
+
+
+@pytest.mark.parametrize("fit_intercept", [True, False])
+def test_loo_walk_stops_at_the_grids_best_near_its_start(features, fit_intercept):
+    # 30 weighted rows of 40 features, two targets: the walk factorises the
+    # rows' kernel. From near the best penalty of every penalty's
+    # eigendecomposition it finds that one, and from anywhere a penalty
+    # whose neighbours on the grid score higher, with the same score.
+    _, Y, S, weights, _ = features
+    Y, S, weights = Y[:30], S[:30], weights[:30]
+    alphas, scores = loo_scores(S, Y, weights, RELATIVE_ALPHAS, fit_intercept)
+    best = int(np.argmin(scores))
+    for near in alphas[max(best - 2, 0) : best + 3] * 1.05:
+        alpha, score = loo_walk(S, Y, weights, RELATIVE_ALPHAS, fit_intercept, near)
+        assert alpha == pytest.approx(alphas[best], rel=1e-10)
+        assert score == pytest.approx(scores[best], rel=1e-10)
+    for near in np.append(alphas, [alphas[0] / 1e9, alphas[-1] * 1e9]):
+        alpha, score = loo_walk(S, Y, weights, RELATIVE_ALPHAS, fit_intercept, near)
+        i = int(np.argmin(np.abs(np.log(alphas / alpha))))
+        assert alpha == pytest.approx(alphas[i], rel=1e-10)
+        assert score == pytest.approx(scores[i], rel=1e-10)
+        assert np.all(scores[max(i - 1, 0) : i + 2] >= score * (1 - 1e-10))
+
+
+def test_choose_alpha_from_a_nearby_penalty_equals_the_whole_grid(features):
+    X, Y, S, weights, featurize = features
+    stats = _stats(X, Y, featurize, weights)
+    for rows in ((S[:30], Y[:30], weights[:30]), (S, Y, weights)):
+        whole = choose_alpha(stats, True, rows=rows)
+        for near in (whole[0] / 3, whole[0] * 3):
+            walked = choose_alpha(stats, True, rows=rows, near=near)
+            assert walked == pytest.approx(whole, rel=1e-10)
 
 
 def test_distinct_rows_make_weights_and_repeats_the_same_problem():

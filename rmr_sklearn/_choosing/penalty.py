@@ -34,6 +34,8 @@ search scores candidates on the cores the single thread leaves idle.
 """
 
 import numpy as np
+from scipy.linalg import lapack
+from scipy.sparse.linalg import eigsh
 
 from rmr_sklearn._choosing.costs import EIGH_COST, loo_cost
 from rmr_sklearn._mapping import block_sizes
@@ -51,6 +53,7 @@ __all__ = [
     "distinct_rows",
     "gcv_scores",
     "loo_scores",
+    "loo_walk",
     "penalty_for",
     "penalty_rows",
     "penalty_weights_of",
@@ -140,6 +143,25 @@ def distinct_rows(X, Y, sample_weight):
     )
 
 
+def _centred_rows(S, Y, sample_weight, fit_intercept):
+    """``(A, residual, intercept_leverage)`` of :func:`loo_scores`: the
+    weighted features and targets, centred when there is an intercept, and
+    each row's leverage on the intercept."""
+    S = np.asarray(S, dtype=np.float64)
+    root = np.sqrt(sample_weight)
+    if not fit_intercept:
+        return S * root[:, None], Y * root[:, None], 0.0
+    total = sample_weight.sum()
+    A = (S - sample_weight @ S / total) * root[:, None]
+    residual = (Y - sample_weight @ Y / total) * root[:, None]
+    return A, residual, sample_weight / total
+
+
+def _safe_totals(residual):
+    totals = np.sum(residual**2, axis=0)
+    return np.where(totals > 0, totals, 1.0)
+
+
 def loo_scores(S, Y, sample_weight, relative_alphas, fit_intercept):
     """Exact leave-one-out cross-validation of ridge penalties on
     materialised features.
@@ -174,45 +196,113 @@ def loo_scores(S, Y, sample_weight, relative_alphas, fit_intercept):
         Mean over targets of the held-out weighted squared error over the
         targets' weighted sum of squares (lower is better).
     """
-    S = np.asarray(S, dtype=np.float64)
-    root = np.sqrt(sample_weight)
-    if fit_intercept:
-        total = sample_weight.sum()
-        A = (S - sample_weight @ S / total) * root[:, None]
-        residual = (Y - sample_weight @ Y / total) * root[:, None]
-        intercept_leverage = sample_weight / total
-    else:
-        A, residual, intercept_leverage = S * root[:, None], Y * root[:, None], 0.0
+    A, residual, intercept_leverage = _centred_rows(S, Y, sample_weight, fit_intercept)
     dual = A.shape[0] <= A.shape[1]
     with single_threaded_blas():
         eigenvalues, vectors = np.linalg.eigh(A @ A.T if dual else A.T @ A)
         basis = vectors if dual else A @ vectors
     eigenvalues = np.clip(eigenvalues, 0.0, None)
     alphas = relative_alphas * max(float(eigenvalues[-1]), np.finfo(np.float64).tiny)
-    projections = basis.T @ residual
-    squared = basis**2
-    totals = np.sum(residual**2, axis=0)
-    safe_totals = np.where(totals > 0, totals, 1.0)
-    scores = np.empty(len(alphas))
-    for i, alpha in enumerate(alphas):
-        # The hat matrix is basis diag(share) basisᵀ.
-        share = (
-            eigenvalues / (eigenvalues + alpha) if dual else 1.0 / (eigenvalues + alpha)
-        )
-        errors = residual - basis @ (share[:, None] * projections)
-        leverage = intercept_leverage + squared @ share
-        held_out = errors / np.maximum(1.0 - leverage, 1e-12)[:, None]
-        scores[i] = np.mean(np.sum(held_out**2, axis=0) / safe_totals)
+    projections = basis.T @ residual  # (k, T)
+    # The hat matrix of each penalty is basis diag(share) basisᵀ; all the
+    # penalties at once, as two products (a loop of matrix-vector products
+    # cost a third of the whole on 500-1,000 rows).
+    denominators = eigenvalues[None, :] + alphas[:, None]  # (n_alphas, k)
+    shares = eigenvalues / denominators if dual else 1.0 / denominators
+    n_rows, n_targets = residual.shape
+    fitted = basis @ (shares.T[:, :, None] * projections[:, None, :]).reshape(
+        len(eigenvalues), len(alphas) * n_targets
+    )
+    errors = residual[:, None, :] - fitted.reshape(n_rows, len(alphas), n_targets)
+    leverage = np.asarray(intercept_leverage)[..., None] + basis**2 @ shares.T
+    held_out = errors / np.maximum(1.0 - leverage, 1e-12)[:, :, None]
+    scores = np.mean(np.sum(held_out**2, axis=0) / _safe_totals(residual), axis=1)
     return alphas, scores
 
 
-def choose_alpha(stats, fit_intercept, *, rows=None, penalty_weights=None):
+def _kernel_loo_score(kernel, residual, intercept_leverage, alpha):
+    """The score of :func:`loo_scores` at one penalty, from the rows' centred
+    kernel ``K = A Aᵀ`` and one Cholesky factorisation ``Uᵀ U`` of
+    ``K + alpha I``: the hat matrix is ``q qᵀ + I - alpha (K + alpha I)⁻¹``,
+    and the inverse's diagonal holds the squared norms of ``U⁻¹``'s rows."""
+    system = kernel.copy()
+    system.flat[:: len(system) + 1] += alpha
+    # The transpose is the symmetric system in LAPACK's (Fortran) order, so
+    # that the wrappers do not copy it.
+    factor, info = lapack.dpotrf(system.T, lower=0, clean=1, overwrite_a=1)
+    if info != 0:
+        return np.inf
+    inverse_factor, _ = lapack.dtrtri(factor, lower=0, overwrite_c=1)
+    errors = alpha * (inverse_factor @ (inverse_factor.T @ residual))
+    remaining = alpha * np.einsum("ij,ij->i", inverse_factor, inverse_factor)
+    held_out = errors / np.maximum(remaining - intercept_leverage, 1e-12)[:, None]
+    return float(np.mean(np.sum(held_out**2, axis=0) / _safe_totals(residual)))
+
+
+def loo_walk(S, Y, sample_weight, relative_alphas, fit_intercept, near):
+    """The penalty of :func:`loo_scores`'s grid whose score is lowest near
+    ``near``: the walk from the grid's point nearest to it while the score
+    falls. Where the scores fall and then rise (a weak penalty overfits, a
+    strong one underfits) it is the grid's best; on a curve with a
+    shoulder (several targets whose best penalties differ) the walk may
+    stop at the shoulder nearest ``near``, a local best.
+
+    For rows no more than features: each penalty scored costs one Cholesky
+    factorisation of the rows' kernel, and the three to five a walk from a
+    good guess takes cost about half of :func:`loo_scores`'s
+    eigendecomposition (on one thread, 500 rows of 500 features: 0.019 s
+    against 0.035 s; 1,000 rows of 2,000: 0.14 s against 0.23 s). With
+    more rows than features the features' Gram matrix would be factorised,
+    and a triangular solve of every row added to each penalty: no faster
+    than the eigendecomposition (999 rows of 500 features), so
+    :func:`choose_alpha` does not walk there. The grid's scale, the
+    kernel's largest eigenvalue, comes from a Lanczos iteration (equal to
+    the eigendecomposition's to 1e-15).
+
+    Returns
+    -------
+    alpha : float
+    score : float
+    """
+    A, residual, intercept_leverage = _centred_rows(S, Y, sample_weight, fit_intercept)
+    kernel = A @ A.T
+    largest = eigsh(
+        kernel,
+        k=1,
+        which="LA",
+        v0=np.ones(len(kernel)),
+        tol=0,
+        return_eigenvectors=False,
+    )[0]
+    alphas = relative_alphas * max(float(largest), np.finfo(np.float64).tiny)
+    scores = {}
+
+    def score(i):
+        if i not in scores:
+            scores[i] = _kernel_loo_score(
+                kernel, residual, intercept_leverage, alphas[i]
+            )
+        return scores[i]
+
+    best = int(np.argmin(np.abs(np.log(alphas / near))))
+    for step in (1, -1):
+        start = best
+        while 0 <= best + step < len(alphas) and score(best + step) < score(best):
+            best += step
+        if best != start:
+            break
+    return float(alphas[best]), score(best)
+
+
+def choose_alpha(stats, fit_intercept, *, rows=None, penalty_weights=None, near=None):
     """The penalty for statistics ``stats``: leave-one-out on ``rows`` (the
     materialised ``(S, Y, sample_weight)`` of the rows summed, repeated rows
     merged: see :func:`distinct_rows`) when given, else guarded GCV from the
     statistics. With ``penalty_weights`` the penalty of coefficient j is
     ``alpha * w_j`` (the features are rescaled by ``1 / sqrt(w)``, as in
-    :func:`~rmr_sklearn._solve.weighted_system`).
+    :func:`~rmr_sklearn._solve.weighted_system`). A penalty ``near`` the
+    best (a smaller problem's, scaled) lets leave-one-out on no more rows
+    than features walk the grid from there (:func:`loo_walk`).
 
     Returns
     -------
@@ -225,6 +315,8 @@ def choose_alpha(stats, fit_intercept, *, rows=None, penalty_weights=None):
         S, Y, sample_weight = rows
         if penalty_weights is not None:
             S = S / np.sqrt(penalty_weights)
+        if near is not None and S.shape[0] <= S.shape[1]:
+            return loo_walk(S, Y, sample_weight, RELATIVE_ALPHAS, fit_intercept, near)
         alphas, scores = loo_scores(S, Y, sample_weight, RELATIVE_ALPHAS, fit_intercept)
     else:
         alphas, scores = gcv_scores(
@@ -275,10 +367,13 @@ def penalty_rows(n_samples, n_components, seed):
     return np.sort(rng.choice(n_samples, CV_MAX_ROWS, replace=False))
 
 
-def auto_penalty(featurize, stats, fit_intercept, rows=None, penalty_weights=None):
+def auto_penalty(
+    featurize, stats, fit_intercept, rows=None, penalty_weights=None, near=None
+):
     """``(alpha, score)`` of :func:`choose_alpha`: leave-one-out on ``rows``
     (numpy ``(X, Y, sample_weight)``, see :func:`penalty_rows`), their
-    features made by ``featurize``; GCV on ``stats`` when ``rows`` is None."""
+    features made by ``featurize``, walking from ``near`` when given; GCV on
+    ``stats`` when ``rows`` is None."""
     if rows is None:
         return choose_alpha(stats, fit_intercept, penalty_weights=penalty_weights)
     X, Y, sample_weight = distinct_rows(*rows)
@@ -287,18 +382,26 @@ def auto_penalty(featurize, stats, fit_intercept, rows=None, penalty_weights=Non
         fit_intercept,
         rows=(featurize(X), Y, sample_weight),
         penalty_weights=penalty_weights,
+        near=near,
     )
 
 
 def penalty_for(
-    alpha, featurize, stats, fit_intercept, *, rows=None, penalty_weights=None
+    alpha,
+    featurize,
+    stats,
+    fit_intercept,
+    *,
+    rows=None,
+    penalty_weights=None,
+    near=None,
 ):
     """The penalty to solve ``stats`` with: ``alpha`` itself, or for "auto"
-    the one :func:`auto_penalty` chooses; ``penalty_weights`` as in
-    :func:`~rmr_sklearn._solve.solve_ridge`."""
+    the one :func:`auto_penalty` chooses (from ``near`` when given);
+    ``penalty_weights`` as in :func:`~rmr_sklearn._solve.solve_ridge`."""
     if alpha != "auto":
         return float(alpha)
-    return auto_penalty(featurize, stats, fit_intercept, rows, penalty_weights)[0]
+    return auto_penalty(featurize, stats, fit_intercept, rows, penalty_weights, near)[0]
 
 
 def block_penalty_weights(n_components, block_penalty):

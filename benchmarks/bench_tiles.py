@@ -14,8 +14,12 @@ rows:
 For each tiled model: its tiles, coefficients (at most one per three training
 points by default), fit time against ``RMRegressor()``'s in the same run,
 and the seams: the RMSE of the test points in the tiles' overlaps (where two
-or more tiles blend) against the RMSE elsewhere. ``--hillshade PATH`` writes
-a hillshade of the default tiled model's ``predict_grid`` (look for tile
+or more tiles blend) against the RMSE elsewhere, and the edges: on an
+806 x 688 ``predict_grid``, the mean absolute second difference across the
+columns (rows) inside the tiles' blending ramps over its median elsewhere,
+along x and y. A tile edge a hillshade shows raises it; cubic griddata's
+surface gives 1.02-1.04 at the same places. ``--hillshade PATH`` writes a
+hillshade of the default tiled model's ``predict_grid`` (look for tile
 edges). ``--planet`` also compares ``TiledRMR()`` with ``RMRegressor()`` on
 planet's 70/30 split (skipped when the file is absent).
 
@@ -50,6 +54,32 @@ def seams(model, X_test, error):
     return rmse(error[blended]), rmse(error[~blended])
 
 
+def grid_axes(X):
+    """The 806 x 688 grid over X's box that the edges and the hillshade use."""
+    return (
+        np.linspace(X[:, 0].min(), X[:, 0].max(), 806),
+        np.linspace(X[:, 1].min(), X[:, 1].max(), 688),
+    )
+
+
+def edge_contrast(model, X):
+    """Per axis, the mean absolute second difference of ``predict_grid``
+    across the grid columns (rows) inside a blending ramp, over its median
+    elsewhere."""
+    xs, ys = grid_axes(X)
+    grid = model.predict_grid(xs, ys)
+    contrast = []
+    for axis, (coords, values) in enumerate(((xs, grid), (ys, grid.T))):
+        bend = np.abs(values[:, 2:] - 2 * values[:, 1:-1] + values[:, :-2])
+        profile, inner = bend.mean(axis=0), coords[1:-1]
+        half = max(model.tiling_.overlap[axis], coords[1] - coords[0])
+        in_ramp = np.zeros(inner.size, dtype=bool)
+        for cut in model.tiling_.edges[axis][1:-1]:
+            in_ramp |= np.abs(inner - cut) <= half
+        contrast.append(float(profile[in_ramp].mean() / np.median(profile[~in_ramp])))
+    return contrast
+
+
 def timed_fit(model, X, y):
     start = time.perf_counter()
     model.fit(X, y)
@@ -65,7 +95,7 @@ def dem_table(args):
     print(f"jacksboro DEM: {n_train} training, {len(y_test)} test points")
     print(
         f"{'method':42s} {'RMSE m':>7s} {'coefs':>7s} {'fit s':>6s} {'x global':>8s}"
-        f" {'seam m':>7s} {'core m':>7s}"
+        f" {'seam m':>7s} {'core m':>7s} {'edges x, y':>11s}"
     )
     for method in ("cubic", "linear"):
         start = time.perf_counter()
@@ -97,6 +127,7 @@ def dem_table(args):
             "  sampling='random' (independent draws)",
             TiledRMR(RMRegressor(n_components=500, sampling="random"), random_state=0),
         ),
+        ("  overlap=0.03", TiledRMR(overlap=0.03, random_state=0)),
         ("  overlap=0.05", TiledRMR(overlap=0.05, random_state=0)),
         ("  overlap=0.1", TiledRMR(overlap=0.1, random_state=0)),
         (
@@ -109,9 +140,11 @@ def dem_table(args):
         model, seconds = timed_fit(model, X_train, y_train)
         error = model.predict(X_test) - y_test
         seam, core = seams(model, X_test, error)
+        edges = edge_contrast(model, dem.data)
         print(
             f"{name:42s} {rmse(error):7.2f} {model.n_coefficients_:7d} "
-            f"{seconds:6.1f} {seconds / global_seconds:8.2f} {seam:7.2f} {core:7.2f}",
+            f"{seconds:6.1f} {seconds / global_seconds:8.2f} {seam:7.2f} {core:7.2f}"
+            f" {edges[0]:5.2f} {edges[1]:5.2f}",
             flush=True,
         )
         default = default or model
@@ -130,8 +163,7 @@ def write_hillshade(model, X, path):
     import matplotlib.pyplot as plt
     from matplotlib.colors import LightSource
 
-    xs = np.linspace(X[:, 0].min(), X[:, 0].max(), 806)
-    ys = np.linspace(X[:, 1].min(), X[:, 1].max(), 688)
+    xs, ys = grid_axes(X)
     grid = model.predict_grid(xs, ys)
     shade = LightSource(azdeg=315, altdeg=45).hillshade(
         grid, dx=xs[1] - xs[0], dy=ys[1] - ys[0], vert_exag=3

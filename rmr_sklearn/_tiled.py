@@ -54,7 +54,9 @@ from rmr_sklearn._tile_rows import (
     positive_rows,
     rows_stats,
     sample_data,
+    search_sample,
     target_columns,
+    tile_data,
 )
 from rmr_sklearn._tiled_blend import BlendsTiles
 from rmr_sklearn._tiling import Tiling
@@ -91,13 +93,13 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
 
     The bounding box of the training coordinates is cut into tiles; each tile
     is an :class:`RMRegressor` fitted on the rows of its support (the tile
-    widened by ``overlap`` on each side), with its own weight scale and
-    penalty, and the prediction at x is ``Σ_t w_t(x) f_t(x)``: the tiles'
-    predictions blended by weights that are positive only on their tile's
-    support, sum to one everywhere and have continuous first derivatives
-    (``cos²`` ramps across each overlap). So the model's capacity grows with
-    the area: n_tiles times a tile's features, where one model's cost grows
-    as the square of its features.
+    widened by ``overlap`` on each side), each row weighted by the tile's
+    blending weight there, with its own penalty, and the prediction at x is
+    ``Σ_t w_t(x) f_t(x)``: the tiles' predictions blended by weights that
+    are positive only on their tile's support, sum to one everywhere and
+    have continuous first derivatives (``cos²`` ramps across each overlap).
+    So the model's capacity grows with the area: n_tiles times a tile's
+    features, where one model's cost grows as the square of its features.
 
     A tile whose support holds too few rows for its features uses fewer (the
     same density of coefficients as a full tile), and with very few, the
@@ -126,12 +128,14 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         500 features): as many tiles as the occupied area needs for one
         coefficient per three training points, at most as many as ~1 GiB of
         kept statistics allow. One tile covers data of fewer points.
-    overlap : float in [0, 0.5], default=0.03
+    overlap : float in [0, 0.5], default=0.08
         How far the supports of neighbouring tiles overlap: this share of a
         tile's side on each side of their common edge. Larger overlaps blend
-        more smoothly but spread each tile's features over more area; on the
-        DEM 0.03 was the most accurate of 0.03 to 0.25 (6.0 m against 6.4 m
-        at 0.05 and 7.2 m at 0.1), with no seam (``benchmarks/bench_tiles.py``).
+        more smoothly but spread each tile's features over more area. On the
+        DEM 0.08 left no tile edge in a hillshade of ``predict_grid``, at
+        6.17 m RMSE (linear griddata: 6.27 m); 0.03 was more accurate
+        (5.90 m) with lines along the tile edges, 0.1 less (6.34 m)
+        (``benchmarks/bench_tiles.py``).
     n_jobs : int, default=None
         Tiles fitted and evaluated on this many threads (each tile's engine
         runs on one). None means 1 unless in a :obj:`joblib.parallel_config`
@@ -173,10 +177,13 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
     -----
     Each tile's statistics are summed over the rows of its support (a row is
     summed by at most ``2**d`` tiles, about ``(1 + 2 overlap)**d`` on
-    average), with the tile's own mapping, standardised by the tile's
-    support. An "auto" weight scale is searched on the three fullest tiles
-    and their median serves all; an "auto" penalty is each tile's own,
-    chosen from its rows as :class:`RMRegressor` chooses it.
+    average), weighted by the tile's blending weight (so a row's weights
+    over the tiles add up to its sample weight; the blend's squared error is
+    at most the weighted sum of the tiles' that they minimise), with the
+    tile's own mapping, standardised by the tile's support. An "auto" weight
+    scale is searched on the three fullest tiles (from their rows' own total
+    weight) and their median serves all; an "auto" penalty is each tile's
+    own, chosen from its rows as :class:`RMRegressor` chooses it.
 
     ``partial_fit`` is exact: the first batch fixes the tiling (over the
     estimator's ``input_bounds``, else the batch's box; with
@@ -242,7 +249,7 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         estimator=None,
         *,
         tile_size="auto",
-        overlap=0.03,
+        overlap=0.08,
         n_jobs=None,
         random_state=None,
     ):
@@ -386,7 +393,7 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         if not data.is_dask:
             stats = self._in_parallel(
                 rows_stats,
-                [(*data.rows(tile.rows), rest, engine) for tile, *rest in requests],
+                [(*tile_data(data, tile), rest, engine) for tile, *rest in requests],
             )
             return {
                 tile.index: s for (tile, *_), s in zip(requests, stats, strict=True)
@@ -451,7 +458,7 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
             full = full or params["n_components"] == estimator.n_components
             scales.append(
                 self._weight_scale_for(
-                    sample_data(build),
+                    search_sample(build, self.tiling_),
                     params,
                     estimator.fit_intercept,
                     fits_served=len(builds),
@@ -474,7 +481,7 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         sample = sample_data(build)
         if weight_scale == "auto":
             weight_scale = self._weight_scale_for(
-                sample, params, estimator.fit_intercept
+                search_sample(build, self.tiling_), params, estimator.fit_intercept
             )
         mapping = self._mapping_for(sample, params, weight_scale=weight_scale)
         references = self._references(sample, mapping)
@@ -531,7 +538,7 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         )
         building = [t for t in tiles if stream.kept[flat[t.index]] is not None]
         continuing = [t for t in tiles if stream.kept[flat[t.index]] is None]
-        fetched = batch_rows(self._stream.n_seen, data, building)
+        fetched = batch_rows(self.tiling_, self._stream.n_seen, data, building)
         builds = []
         for tile in building:
             k = flat[tile.index]
@@ -540,6 +547,7 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
             whole = Tile(
                 tile.index,
                 tile.support,
+                None,
                 None,
                 kept.n_rows + tile.n_rows,
                 kept.sum_w + tile.sum_w,

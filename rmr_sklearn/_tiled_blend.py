@@ -20,6 +20,7 @@ from rmr_sklearn._domain import OutsideDomainWarning
 from rmr_sklearn._engine import sufficient_stats
 from rmr_sklearn._mapping import feature_map_of
 from rmr_sklearn._parallel import map_in_threads, single_threaded_blas, thread_count
+from rmr_sklearn._tile_rows import weighted_tile_rows
 
 __all__ = ["BlendsTiles"]
 
@@ -151,8 +152,12 @@ class BlendsTiles(PredictsRows):
         )
         per_set = [self._all_tiles(X_set) for X_set in rows]
         jobs, served = [], []
+        # Each tile's training rows, weighted as its fit weighted them.
         supports = {
-            index: tile_rows for index, tile_rows, _ in self.tiling_.tiles_of(X)
+            index: (tile_rows, tile_weights)
+            for index, tile_rows, tile_weights in weighted_tile_rows(
+                self.tiling_, X, weight
+            )
         }
         for t, (index, model) in enumerate(
             zip(self.tiling_.indices(), self.tiles_, strict=True)
@@ -160,7 +165,7 @@ class BlendsTiles(PredictsRows):
             at = [tiles[t][1] for tiles in per_set]
             if model is not None and any(r.size for r in at):
                 served.append((t,))
-                jobs.append((model, supports[index], at))
+                jobs.append((model, *supports[index], at))
         # The coarse model, at the rows of every tile without a model.
         coarse_tiles = [t for t, model in enumerate(self.tiles_) if model is None]
         if coarse_tiles:
@@ -169,25 +174,25 @@ class BlendsTiles(PredictsRows):
                 for tiles in per_set
             ]
             served.append(tuple(coarse_tiles))
-            jobs.append((self.coarse_, slice(None), at))
+            jobs.append((self.coarse_, slice(None), weight, at))
         results = self._in_parallel(
             held_out_of_model,
             [
                 (
                     model,
-                    (X[train], Y[train], weight[train], plan.labels[train]),
+                    (X[train], Y[train], train_weight, plan.labels[train]),
                     plan,
                     [X_set[r] for X_set, r in zip(rows, at, strict=True)],
                     with_posterior,
                     self._engine_parameters(),
                 )
-                for model, train, at in jobs
+                for model, train, train_weight, at in jobs
             ],
         )
         _, n_targets = self._target_shape_
         means = [np.zeros((len(X_set), n_targets)) for X_set in rows]
         variances = [np.zeros_like(mean) for mean in means]
-        for tiles, (_, _, at), (predictions, stds) in zip(
+        for tiles, (*_, at), (predictions, stds) in zip(
             served, jobs, results, strict=True
         ):
             for k, tiles_of_set in enumerate(per_set):

@@ -85,6 +85,13 @@ class Tiling:
             weights[:, cut:] *= (1.0 - left)[:, None]
         return weights
 
+    def weights_of(self, index, X):
+        """The weights of tile ``index`` at rows ``X``, shape (len(X),)."""
+        weights = np.ones(len(X))
+        for axis, position in enumerate(index):
+            weights *= self.axis_weights(axis, X[:, axis])[:, position]
+        return weights
+
     def support(self, index):
         """The box, shape (n_axes, 2), where tile ``index`` has weight: its
         interval widened by the overlap on its interior sides (the outer

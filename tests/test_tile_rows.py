@@ -5,10 +5,15 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
 from rmr_sklearn._tile_rows import (
+    Tile,
+    TileBuild,
+    TileRows,
     bottom_rows,
     chunk_tiles,
     counts_within,
     merge_tiles,
+    sample_data,
+    search_sample,
     tiles_of_rows,
 )
 from rmr_sklearn._tiling import Tiling
@@ -37,13 +42,47 @@ def test_chunks_merged_are_the_whole_batch(rows):
         seed, size, merge_tiles(seed, size, parts[0], parts[1]), parts[2]
     )
     assert sorted(merged) == sorted(whole)
-    for index, (rows_, n_rows, sum_w, box, sample) in whole.items():
-        _, n_merged, w_merged, box_merged, sample_merged = merged[index]
+    for index, (rows_, fit_weights, n_rows, sum_w, box, sample) in whole.items():
+        _, _, n_merged, w_merged, box_merged, sample_merged = merged[index]
         assert n_merged == n_rows == np.count_nonzero(weights[rows_])
         assert_allclose(w_merged, sum_w)
+        assert_allclose(sum_w, fit_weights.sum())
         assert_array_equal(box_merged, box)
         assert_array_equal(sample_merged, sample)
         assert sample.size == min(size, n_rows)
+
+
+def test_a_tile_fits_its_rows_weighted_by_its_blending_weight(rows):
+    tiling, X, weights = rows
+    found = tiles_of_rows(tiling, 7, 40, X, weights, 0)
+    per_row = np.zeros(len(X))
+    for index, (rows_, fit_weights, *_) in found.items():
+        blend = np.ones(len(rows_))
+        for axis, position in enumerate(index):
+            blend *= tiling.axis_weights(axis, X[rows_, axis])[:, position]
+        assert_allclose(fit_weights, weights[rows_] * blend)
+        per_row[rows_] += fit_weights
+    # Over the tiles, a row's weights add up to its sample weight.
+    assert_allclose(per_row, weights)
+
+
+def test_the_scale_search_starts_from_the_rows_own_weight(rows):
+    # The fit and the search score the blended weights; the search's total
+    # weight (its start) is the rows' own.
+    tiling, X, weights = rows
+    found = tiles_of_rows(tiling, 7, 1000, X, weights, 0)
+    index = (1, 0)
+    tile_rows, fit_weights, *summary = found[index]
+    tile = Tile(index, tiling.support(index), tile_rows, fit_weights, *summary)
+    Y = X[tile_rows, :1]
+    kept = TileRows(X[tile_rows], Y, fit_weights, tile_rows)
+    build = TileBuild(tile, kept, kept, 0, tile, True)
+    fitted, searched = sample_data(build), search_sample(build, tiling)
+    assert_allclose(fitted.sample_weight, fit_weights)
+    assert_allclose(searched.sample_weight, fit_weights)
+    assert fitted.sum_w == pytest.approx(fit_weights.sum())
+    assert searched.sum_w == pytest.approx(weights[tile_rows].sum())
+    assert searched.sum_w > 1.05 * fitted.sum_w
 
 
 def test_bottom_rows_do_not_depend_on_the_order_of_the_rows():

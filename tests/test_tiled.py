@@ -34,6 +34,23 @@ def test_tiles_cover_the_box_and_each_has_its_model(tiled):
     assert len({model.weight_scale_ for model in tiled.tiles_}) == 1
 
 
+def test_each_tile_fits_its_points_weighted_by_its_blending_weight(survey, tiled):
+    # A tile's model is the ridge of its support's points, each weighted by
+    # the tile's blending weight there (its penalty the tile's own).
+    X, y = survey
+    for index, tile in zip(tiled.tiling_.indices(), tiled.tiles_, strict=True):
+        blend = tiled.tiling_.weights_of(index, X)
+        rows = blend > 0
+        assert 0 < blend[rows].min() < 1 and blend[rows].max() == 1
+        reference = RMRegressor(
+            n_components=150, alpha=tile.alpha_, random_state=0
+        ).fit_mapped(tile.mapping_, X=X[rows], y=y[rows], sample_weight=blend[rows])
+        assert tile.stats_.sum_w == pytest.approx(blend.sum(), rel=1e-12)
+        scale = np.abs(reference.coef_).max()
+        np.testing.assert_allclose(tile.coef_, reference.coef_, atol=1e-8 * scale)
+        assert tile.intercept_ == pytest.approx(reference.intercept_, abs=1e-8)
+
+
 def test_tiled_model_beats_one_model_of_as_many_coefficients(survey, tiled):
     X, y = survey
     rng = np.random.RandomState(1)

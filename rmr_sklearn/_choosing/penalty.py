@@ -253,9 +253,11 @@ def loo_walk(S, Y, sample_weight, relative_alphas, fit_intercept, near):
     eigendecomposition (on one thread, 500 rows of 500 features: 0.019 s
     against 0.035 s; 1,000 rows of 2,000: 0.14 s against 0.23 s). With
     more rows than features the features' Gram matrix would be factorised,
-    and a triangular solve of every row added to each penalty: no faster
-    than the eigendecomposition (999 rows of 500 features), so
-    :func:`choose_alpha` does not walk there. The grid's scale, the
+    and a triangular solve of every row added to each penalty (three
+    penalties of 999 rows of 500 features: 0.040 s against 0.057 s); a fit
+    meets that case only with fewer features than the 1,000 rows its
+    penalty is chosen on, so :func:`choose_alpha` keeps the
+    eigendecomposition there. The grid's scale, the
     kernel's largest eigenvalue, comes from a Lanczos iteration (equal to
     the eigendecomposition's to 1e-15).
 

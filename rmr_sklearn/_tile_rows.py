@@ -287,7 +287,8 @@ def counts_within(width, side, n_tiles):
         counts = grown
 
 
-def _sample_training_data(rows, weights, sum_w, single_target):
+def _sample_training_data(rows, sum_w, single_target):
+    weights = rows.sample_weight
     sample = TrainingData(rows.X, rows.Y, weights, single_target, is_dask=False)
     sample.x_mean, sample.x_scale = weighted_mean_and_scale(rows.X, weights)
     sample.y_mean = np.average(rows.Y, axis=0, weights=weights)
@@ -301,9 +302,7 @@ def sample_data(build):
     as the tile fits it; its weight is the tile's (weights count as
     repeated rows, as everywhere)."""
     rows = build.rows.at(build.tile.sample)
-    return _sample_training_data(
-        rows, rows.sample_weight, build.tile.sum_w, build.single_target
-    )
+    return _sample_training_data(rows, build.tile.sum_w, build.single_target)
 
 
 def search_sample(build, tiling):
@@ -319,7 +318,7 @@ def search_sample(build, tiling):
     rows = build.rows.at(build.tile.sample)
     own = rows.sample_weight / tiling.weights_of(build.tile.index, rows.X)
     sum_w = build.tile.sum_w * own.sum() / rows.sample_weight.sum()
-    return _sample_training_data(rows, rows.sample_weight, sum_w, build.single_target)
+    return _sample_training_data(rows, sum_w, build.single_target)
 
 
 def bottom_rows(rows, seed, size):

@@ -112,7 +112,7 @@ def gcv_scores(stats, relative_alphas, fit_intercept, penalty_weights=None):
     alphas = relative_alphas * max(float(lam[-1, 0]), np.finfo(np.float64).tiny)
     weights = (eigenvectors.T @ cross) ** 2  # (M, T)
     totals = _centred_totals(stats, fit_intercept)
-    safe_totals = np.where(totals > 0, totals, 1.0)
+    safe_totals = _nonzero_totals(totals)
     # Weights count as repeated rows (scikit-learn's convention).
     n_samples = stats.sum_w
     scores = np.full(len(alphas), np.inf)
@@ -157,8 +157,9 @@ def _centred_rows(S, Y, sample_weight, fit_intercept):
     return A, residual, sample_weight / total
 
 
-def _safe_totals(residual):
-    totals = np.sum(residual**2, axis=0)
+def _nonzero_totals(totals):
+    """The targets' sums of squares that scores divide by, 1 for a constant
+    target (whose score is then its raw error)."""
     return np.where(totals > 0, totals, 1.0)
 
 
@@ -216,15 +217,17 @@ def loo_scores(S, Y, sample_weight, relative_alphas, fit_intercept):
     errors = residual[:, None, :] - fitted.reshape(n_rows, len(alphas), n_targets)
     leverage = np.asarray(intercept_leverage)[..., None] + basis**2 @ shares.T
     held_out = errors / np.maximum(1.0 - leverage, 1e-12)[:, :, None]
-    scores = np.mean(np.sum(held_out**2, axis=0) / _safe_totals(residual), axis=1)
+    totals = _nonzero_totals(np.sum(residual**2, axis=0))
+    scores = np.mean(np.sum(held_out**2, axis=0) / totals, axis=1)
     return alphas, scores
 
 
-def _kernel_loo_score(kernel, residual, intercept_leverage, alpha):
-    """The score of :func:`loo_scores` at one penalty, from the rows' centred
-    kernel ``K = A Aᵀ`` and one Cholesky factorisation ``Uᵀ U`` of
-    ``K + alpha I``: the hat matrix is ``q qᵀ + I - alpha (K + alpha I)⁻¹``,
-    and the inverse's diagonal holds the squared norms of ``U⁻¹``'s rows."""
+def _kernel_loo_score(kernel, residual, totals, intercept_leverage, alpha):
+    """The score of :func:`loo_scores` at one penalty (``totals`` its
+    denominators), from the rows' centred kernel ``K = A Aᵀ`` and one
+    Cholesky factorisation ``Uᵀ U`` of ``K + alpha I``: the hat matrix is
+    ``q qᵀ + I - alpha (K + alpha I)⁻¹``, and the inverse's diagonal holds
+    the squared norms of ``U⁻¹``'s rows."""
     system = kernel.copy()
     system.flat[:: len(system) + 1] += alpha
     # The transpose is the symmetric system in LAPACK's (Fortran) order, so
@@ -236,7 +239,7 @@ def _kernel_loo_score(kernel, residual, intercept_leverage, alpha):
     errors = alpha * (inverse_factor @ (inverse_factor.T @ residual))
     remaining = alpha * np.einsum("ij,ij->i", inverse_factor, inverse_factor)
     held_out = errors / np.maximum(remaining - intercept_leverage, 1e-12)[:, None]
-    return float(np.mean(np.sum(held_out**2, axis=0) / _safe_totals(residual)))
+    return float(np.mean(np.sum(held_out**2, axis=0) / totals))
 
 
 def loo_walk(S, Y, sample_weight, relative_alphas, fit_intercept, near):
@@ -277,12 +280,13 @@ def loo_walk(S, Y, sample_weight, relative_alphas, fit_intercept, near):
         return_eigenvectors=False,
     )[0]
     alphas = relative_alphas * max(float(largest), np.finfo(np.float64).tiny)
+    totals = _nonzero_totals(np.sum(residual**2, axis=0))
     scores = {}
 
     def score(i):
         if i not in scores:
             scores[i] = _kernel_loo_score(
-                kernel, residual, intercept_leverage, alphas[i]
+                kernel, residual, totals, intercept_leverage, alphas[i]
             )
         return scores[i]
 

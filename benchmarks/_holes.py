@@ -90,3 +90,15 @@ def planet_hole(path):
     low, span = X.min(axis=0), np.ptp(X, axis=0)
     side = 0.1 * float(span.max())
     return X, y, [(low[0] + 0.45 * span[0], low[1] + 0.45 * span[1], side)]
+
+
+def hole_scenarios(planet_path):
+    """Every scenario by name, as a function that loads it (planet's from
+    ``planet_path``, None when absent), in the order the tables print them."""
+    return {
+        "planet": lambda: planet_hole(planet_path),
+        "dem": dem_holes,
+        "window": dem_window_hole,
+        "terrain": terrain_holes,
+        **{f"terrain-{s}": (lambda s=s: terrain_seed_hole(s)) for s in (0, 1, 2)},
+    }

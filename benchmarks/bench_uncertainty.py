@@ -31,15 +31,7 @@ import warnings
 
 import numpy as np
 from _common import DEFAULT_PLANET
-from _holes import (
-    SEED,
-    cut,
-    dem_holes,
-    dem_window_hole,
-    planet_hole,
-    terrain_holes,
-    terrain_seed_hole,
-)
+from _holes import SEED, cut, hole_scenarios
 from scipy.spatial import cKDTree
 from scipy.stats import spearmanr
 
@@ -189,13 +181,7 @@ def verdicts(rows, model_name):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--planet", default=str(DEFAULT_PLANET))
-    scenarios = {
-        "planet": lambda: planet_hole(parser.parse_known_args()[0].planet),
-        "dem": dem_holes,
-        "window": dem_window_hole,
-        "terrain": terrain_holes,
-        **{f"terrain-{s}": (lambda s=s: terrain_seed_hole(s)) for s in (0, 1, 2)},
-    }
+    scenarios = hole_scenarios(parser.parse_known_args()[0].planet)
     parser.add_argument("--only", nargs="+", choices=[*scenarios, "grid"])
     parser.add_argument("--models", nargs="+", choices=list(MODELS), default=MODELS)
     args = parser.parse_args()

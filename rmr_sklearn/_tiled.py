@@ -11,6 +11,7 @@ measurement, is in ``docs/tiles.rst`` and ``benchmarks/bench_tiles.py``.
 """
 
 import functools
+import operator
 import warnings
 from numbers import Integral, Real
 
@@ -28,6 +29,7 @@ from rmr_sklearn._compat import (
     validate_params,
 )
 from rmr_sklearn._domain import FAR_OUTSIDE, Domain, merge_boxes
+from rmr_sklearn._hole_fill import cell_sums, chunk_cell_sums, fill_holes
 from rmr_sklearn._mapping import (
     MAPPING_DEFAULTS,
     block_sizes,
@@ -104,7 +106,9 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
     A tile whose support holds too few rows for its features uses fewer (the
     same density of coefficients as a full tile), and with very few, the
     coarse model's prediction: an RMRegressor of the tiles' size fitted on
-    all rows, which also fills holes larger than a tile.
+    all rows. For 2-d coordinates, far from the training points (in holes,
+    and beyond the data's edges) a biharmonic surface through the data
+    takes over from the tiles (``hole_fill``).
 
     Read more in the :ref:`User Guide <tiles>`.
 
@@ -136,6 +140,16 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         6.17 m RMSE (linear griddata: 6.27 m); 0.03 was more accurate
         (5.90 m) with lines along the tile edges, 0.1 less (6.34 m)
         (``benchmarks/bench_tiles.py``).
+    hole_fill : {"biharmonic"} or None, default="biharmonic"
+        For 2-d coordinates, how points far from the training data are
+        predicted. "biharmonic": by the surface of least squared Laplacian
+        through the training rows' mean target per cell of the coverage
+        raster (about a point spacing a cell), which takes over from the
+        tiles between 1.5 and 3 point spacings from the nearest training
+        point (a smooth step). The tiles' random features follow no data
+        inside a hole: in ``benchmarks/bench_holes.py`` the fill took the
+        DEM's holes from 65.8, 270 and 318 m RMSE to ... None: the tiles
+        predict everywhere. Other inputs have no fill.
     n_jobs : int, default=None
         Tiles fitted and evaluated on this many threads (each tile's engine
         runs on one). None means 1 unless in a :obj:`joblib.parallel_config`
@@ -156,6 +170,11 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         The model of all rows, for tiles with too few rows (and the whole
         model of data too small for a tile); None when every tile has a
         model of its own.
+    hole_fill_ : HoleFill or None
+        The fill far from the data (``hole_fill``): its values on a raster,
+        the cells holding data and the distances where it takes over; None
+        without a fill (``hole_fill=None``, inputs not 2-d, or data in every
+        cell of the coverage raster).
     n_tiles_ : int
         Tiles with a model of their own.
     n_coefficients_ : int
@@ -240,6 +259,7 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
             StrOptions({"auto"}),
         ],
         "overlap": [Interval(Real, 0, 0.5, closed="both")],
+        "hole_fill": [StrOptions({"biharmonic"}), None],
         "n_jobs": [Integral, None],
         "random_state": ["random_state"],
     }
@@ -250,12 +270,14 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         *,
         tile_size="auto",
         overlap=0.08,
+        hole_fill="biharmonic",
         n_jobs=None,
         random_state=None,
     ):
         self.estimator = estimator
         self.tile_size = tile_size
         self.overlap = overlap
+        self.hole_fill = hole_fill
         self.n_jobs = n_jobs
         self.random_state = random_state
 
@@ -379,6 +401,8 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         self.tiles_ = [None] * tiling.n_tiles
         self.coarse_ = None
         self._domain = domain
+        self._cell_sums = None
+        self.hole_fill_ = None
         self._target_shape_ = (data.single_target, target_columns(data))
         none = TileRows.none(self.n_features_in_, target_columns(data), data.X.dtype)
         self._stream = TileStream(0, hash_seed, seeds, "auto", [none] * tiling.n_tiles)
@@ -644,6 +668,33 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         else:
             self.coarse_.partial_fit(X, Y, sample_weight)
 
+    def _add_to_fill(self, data, *, first_batch):
+        """Add a batch's cell sums (on the training domain's coverage raster,
+        which it has joined) and solve the hole fill again. A fit's first
+        batch decides whether there is a fill."""
+        coverage = self._domain.coverage
+        if coverage is None or (self.hole_fill is None and first_batch):
+            return
+        if not first_batch and self._cell_sums is None:
+            return
+        if data.is_dask:
+            from rmr_sklearn._dask import dask_reduce
+
+            sums = dask_reduce(
+                data.X,
+                data.Y,
+                data.sample_weight,
+                self._chunk_validator(),
+                functools.partial(chunk_cell_sums, coverage),
+                operator.add,
+            )
+        else:
+            (sums,) = cell_sums(data.X, data.Y, data.sample_weight, coverage)
+        if self._cell_sums is not None:
+            sums = self._cell_sums.on(coverage) + sums
+        self._cell_sums = sums
+        self.hole_fill_ = fill_holes(sums)
+
     def _flat_indices(self):
         return {index: k for k, index in enumerate(self.tiling_.indices())}
 
@@ -672,6 +723,7 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         data = self._validate_training(X, y, sample_weight, reset=True)
         self._start(estimator, data, known_rows=True)
         self._add_batch(estimator, data, first_fit=True)
+        self._add_to_fill(data, first_batch=True)
         return self
 
     @fit_context(prefer_skip_nested_validation=True)
@@ -718,10 +770,12 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         if first_call:
             self._start(estimator, data, known_rows=False)
             self._add_batch(estimator, data, first_fit=False)
+            self._add_to_fill(data, first_batch=True)
             return self
         domain = self._checked_continuation(data)
         self._add_batch(estimator, data, first_fit=False)
         self._domain = domain
+        self._add_to_fill(data, first_batch=False)
         return self
 
     def _checked_continuation(self, data):
@@ -787,7 +841,8 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         for model in (*self.tiles_, self.coarse_):
             if model is not None:
                 model.compact()
-        # The rows kept for the tiles short of rows go too: partial_fit
-        # cannot continue a compact model.
+        # The rows kept for the tiles short of rows go too, and the hole
+        # fill's sums: partial_fit cannot continue a compact model.
         self._stream = None
+        self._cell_sums = None
         return self

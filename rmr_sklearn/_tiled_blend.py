@@ -5,10 +5,13 @@ blended by the tiling's weights, at rows, on grids and held out.
 (it is :class:`~rmr_sklearn._base.PredictsRows` for tiles). A subclass sets
 ``tiling_`` (a :class:`~rmr_sklearn._tiling.Tiling`), ``tiles_`` (a fitted
 RMRegressor or None per tile, in the tiling's order), ``coarse_`` (the model
-of the tiles without one), ``_target_shape_`` and ``_domain`` when it fits,
-and has ``n_jobs`` and ``_engine_parameters()``.
+of the tiles without one), ``hole_fill_`` (a
+:class:`~rmr_sklearn._hole_fill.HoleFill` or None), ``_target_shape_`` and
+``_domain`` when it fits, and has ``n_jobs`` and ``_engine_parameters()``.
 """
 
+import functools
+import operator
 import warnings
 
 import numpy as np
@@ -18,6 +21,7 @@ from rmr_sklearn._calibration import held_out_predictions, held_out_references
 from rmr_sklearn._choosing.penalty import penalty_weights_of
 from rmr_sklearn._domain import OutsideDomainWarning
 from rmr_sklearn._engine import sufficient_stats
+from rmr_sklearn._hole_fill import cell_sums, fill_holes
 from rmr_sklearn._mapping import feature_map_of
 from rmr_sklearn._parallel import map_in_threads, single_threaded_blas, thread_count
 from rmr_sklearn._tile_rows import weighted_tile_rows
@@ -49,13 +53,19 @@ class BlendsTiles(PredictsRows):
     def _training_domain(self):
         return self._domain
 
+    def _hole_fill(self):
+        # Models pickled before the fill existed have none.
+        return self.__dict__.get("hole_fill_")
+
     def _models(self):
         """Each tile's model, the coarse one for those without their own."""
         return [self.coarse_ if model is None else model for model in self.tiles_]
 
     def _row_predictors(self, return_std):
         def predict_mean(X):
-            return self._blend(X, return_std=False)[0]
+            mean = self._blend(X, return_std=False)[0]
+            fill = self._hole_fill()
+            return mean if fill is None else fill.blended(X, mean)
 
         def predict_std(X):
             return np.sqrt(self._blend(X, return_std=True)[1])
@@ -125,6 +135,9 @@ class BlendsTiles(PredictsRows):
                         weight
                         * values[1].reshape(n_targets, rows.size, columns.size) ** 2
                     )
+        fill = self._hole_fill()
+        if fill is not None:
+            grid = fill.blended_grid(xs, ys, grid)
         return grid, None if variance is None else np.sqrt(variance)
 
     # -- calibration (CalibratesPredictions) ---------------------------------
@@ -202,7 +215,24 @@ class BlendsTiles(PredictsRows):
                     means[k][tile_rows] += w[:, None] * predictions[k][position]
                     if with_posterior:
                         variances[k][tile_rows] += w[:, None] * stds[k][position] ** 2
+        if self._hole_fill() is not None:
+            means = held_out_fills(
+                (X, Y, weight), plan, rows, means, self._domain.coverage
+            )
         return means, [np.sqrt(v) for v in variances] if with_posterior else None
+
+
+def held_out_fills(training, plan, rows, means, coverage):
+    """The held-out sets' predictions ``means`` at their rows ``rows`` with
+    each set's hole fill, from the cell sums of the groups it keeps."""
+    X, Y, weight = training
+    groups = cell_sums(X, Y, weight, coverage, plan.labels, plan.n_groups)
+    filled = []
+    for (left_out, _), X_set, mean in zip(plan.held_out, rows, means, strict=True):
+        kept = [sums for g, sums in enumerate(groups) if g not in left_out]
+        fill = fill_holes(functools.reduce(operator.add, kept))
+        filled.append(mean if fill is None else fill.blended(X_set, mean))
+    return filled
 
 
 def predict_tile(model, X, return_std):

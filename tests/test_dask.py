@@ -389,8 +389,10 @@ def _tiled(**params):
     return TiledRMR(tile, tile_size=[3.0, 120.0], random_state=0)
 
 
-def _assert_same_tiled(left, right):
+def _assert_same_tiled(left, right, *, same_raster=True):
     assert left.tiling_.shape == right.tiling_.shape
+    if same_raster:  # the hole fill, from the cells' sums of the chunks
+        assert_allclose(left.hole_fill_.values, right.hole_fill_.values, rtol=1e-9)
     for a, b in zip(left.tiles_, right.tiles_, strict=True):
         assert a.weight_scale_ == b.weight_scale_
         assert_allclose(a.alpha_, b.alpha_, rtol=1e-9)
@@ -435,4 +437,5 @@ def test_tiled_partial_fit_on_dask_batches_equals_numpy(client, data, no_gather)
     # A later dask batch's box is its columns' (min, max), as numpy's.
     assert_allclose(dask_stream.domain_, numpy_stream.domain_)
     whole = _tiled(**fixed).fit(X, Y, sample_weight=sample_weight)
-    _assert_same_tiled(whole, dask_stream)
+    # The stream's coverage raster grew with its batches' boxes.
+    _assert_same_tiled(whole, dask_stream, same_raster=False)

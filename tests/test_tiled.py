@@ -285,3 +285,53 @@ def test_partial_fit_errors(survey, tiled):
         model.partial_fit(X[:100, :1], y[:100])
     # Nothing fitted was lost.
     np.testing.assert_array_equal(model.predict(X[:10]), tiled.predict(X[:10]))
+
+
+def _gentle(X):
+    return 0.3 * X[:, 0] + np.sin(X[:, 1] / 3.0)
+
+
+@pytest.fixture(scope="module")
+def holed_survey():
+    rng = np.random.RandomState(5)
+    X = rng.uniform(0, 12, size=(8000, 2))
+    hole = np.all(np.abs(X - [6.0, 6.0]) < 1.5, axis=1)
+    return X[~hole], _gentle(X[~hole]) + 0.01 * rng.normal(size=(~hole).sum()), X[hole]
+
+
+def test_the_hole_fill_carries_the_surface_across_a_hole(holed_survey):
+    X, y, inside = holed_survey
+    tile = RMRegressor(n_components=150, random_state=0)
+    filled = TiledRMR(tile, tile_size=6.0, random_state=0).fit(X, y)
+    bare = TiledRMR(tile, tile_size=6.0, hole_fill=None, random_state=0).fit(X, y)
+    assert bare.hole_fill_ is None and filled.hole_fill_ is not None
+
+    def rmse(model, points):
+        return np.sqrt(np.mean((model.predict(points) - _gentle(points)) ** 2))
+
+    assert rmse(filled, inside) < 0.3 * rmse(bare, inside)
+    # At the data the tiles alone predict.
+    np.testing.assert_array_equal(filled.predict(X[:500]), bare.predict(X[:500]))
+    # On a grid across the hole, as at its points.
+    xs, ys = np.linspace(3, 9, 13), np.linspace(4, 8, 9)
+    points = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
+    np.testing.assert_allclose(
+        filled.predict_grid(xs, ys).ravel(), filled.predict(points), atol=1e-9
+    )
+    # A compact or pickled model keeps its fill.
+    restored = pickle.loads(pickle.dumps(filled)).compact()
+    np.testing.assert_array_equal(restored.predict(inside), filled.predict(inside))
+
+
+def test_partial_fit_adds_to_the_hole_fill(holed_survey):
+    # Batches over the same box (the first holds its corners) sum the same
+    # cells: the fill equals fit's.
+    X, y, inside = holed_survey
+    corners = [f(X[:, k]) for k in (0, 1) for f in (np.argmin, np.argmax)]
+    order = np.concatenate([corners, np.setdiff1d(np.arange(len(X)), corners)])
+    whole = TiledRMR(_fixed_tile(), tile_size=4.0, random_state=0).fit(X, y)
+    stream = TiledRMR(_fixed_tile(), tile_size=4.0, random_state=0)
+    for rows in np.array_split(order, 4):
+        stream.partial_fit(X[rows], y[rows])
+    np.testing.assert_allclose(stream.hole_fill_.values, whole.hole_fill_.values)
+    np.testing.assert_allclose(stream.predict(inside), whole.predict(inside), atol=1e-9)

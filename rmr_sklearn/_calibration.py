@@ -464,15 +464,11 @@ def fit_calibration(
     knots = np.array([distance[rows].mean() for rows in bins])
     counts = np.array([rows.size for rows in bins], dtype=np.float64)
     means = np.array([z2[rows].mean(axis=0) for rows in bins])
-    ratios = np.column_stack(
-        [_non_decreasing(means[:, t], counts) for t in range(z2.shape[1])]
-    )
     far = knots > near
+    ratios = _non_decreasing_by_class(means, counts, far)
     if far.any():
         ratios[far] *= _block_factor(z2, distance > near, block)
-        ratios = np.column_stack(
-            [_non_decreasing(ratios[:, t], counts) for t in range(z2.shape[1])]
-        )
+        ratios = _non_decreasing_by_class(ratios, counts, far)
     ratios = np.maximum(ratios, np.finfo(np.float64).tiny)
     power = np.array([_tail_power(knots, ratios[:, t]) for t in range(z2.shape[1])])
     scores = np.abs(residuals) / (
@@ -611,6 +607,24 @@ def _distance_bins(distance, near):
             n_bins = min(MAX_BINS, max(part.size // ROWS_PER_BIN, 1))
             bins += [rows for rows in np.array_split(part, n_bins) if rows.size]
     return bins
+
+
+def _non_decreasing_by_class(ratios, counts, far):
+    """Each column of ``ratios`` (n_bins, T) fitted non-decreasing over the
+    near bins and over the far ones (``far``), apart: a hole filled by a
+    smooth surface can be better, relative to the posterior std, than the
+    gaps are (TiledRMR's fill: pooled with them, the DEM's gaps' mean std
+    fell from 0.84 to 0.57 of their RMSE)."""
+    out = np.empty_like(ratios)
+    for part in (~far, far):
+        if part.any():
+            out[part] = np.column_stack(
+                [
+                    _non_decreasing(ratios[part, t], counts[part])
+                    for t in range(ratios.shape[1])
+                ]
+            )
+    return out
 
 
 def _non_decreasing(values, weights):

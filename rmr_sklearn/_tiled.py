@@ -144,12 +144,14 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         For 2-d coordinates, how points far from the training data are
         predicted. "biharmonic": by the surface of least squared Laplacian
         through the training rows' mean target per cell of the coverage
-        raster (about a point spacing a cell), which takes over from the
-        tiles between 1.5 and 3 point spacings from the nearest training
-        point (a smooth step). The tiles' random features follow no data
-        inside a hole: in ``benchmarks/bench_holes.py`` the fill took the
-        DEM's holes from 65.8, 270 and 318 m RMSE to ... None: the tiles
-        predict everywhere. Other inputs have no fill.
+        raster (cells of about a point spacing), which takes over from the
+        tiles between 1 and 2 point spacings from the nearest training point
+        (a smooth step). Inside a hole the tiles' random features follow no
+        data: in ``benchmarks/bench_hole_fill.py`` the fill took the DEM's
+        holes from 65.8, 270 and 318 m RMSE to 33.8, 53.0 and 172 m, and
+        lost where the tiles carried the terrain's structure into a hole
+        (6.57 to 18.6 m). None: the tiles predict everywhere. Inputs that are
+        not 2-d have no fill.
     n_jobs : int, default=None
         Tiles fitted and evaluated on this many threads (each tile's engine
         runs on one). None means 1 unless in a :obj:`joblib.parallel_config`

@@ -888,6 +888,8 @@ def test_fit_tiled_info_and_grid_with_std(tmp_path, capsys):
     status, out, _ = _run(capsys, "info", model_path)
     assert status == 0 and "TiledRMR" in out and "tiles of" in out
     assert f"{model.n_coefficients_} coefficients" in out
+    fill = model.hole_fill_
+    assert f"hole fill:       biharmonic, {fill.values.shape[0]} x " in out
     status, out, _ = _run(
         capsys,
         "grid",

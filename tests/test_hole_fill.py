@@ -132,3 +132,22 @@ def test_sparse_points_are_filled_on_cells_of_about_their_spacing():
     fill = fill_holes(cell_sums(X, _plane(X)[:, None], None, coverage)[0])
     assert fill.cell >= 4 * coverage.cell
     assert fill.values.shape[0] <= 256 // 4
+
+
+def test_cells_between_scattered_points_continue_their_plane():
+    # Scattered points leave most cells empty between them: those near a
+    # point take the local plane through its neighbours, not their mean.
+    rng = np.random.RandomState(4)
+    X = rng.uniform(0, 50, size=(6000, 2))
+    X = X[~np.all((X > 20) & (X < 32), axis=1)]
+    coverage = Coverage.of_points(X, bounding_box(X))
+    (sums,) = cell_sums(X, _plane(X)[:, None], None, coverage)
+    assert (sums.weight == 0).mean() > 0.8
+    fill = fill_holes(sums)
+    points = rng.uniform(2, 48, size=(2000, 2))
+    error = fill.at(points)[:, 0] - _plane(points)
+    # Each cell's mean stands at its centre, up to half a fill cell (0.29)
+    # from its points, on a slope of 0.56; the local means of the empty
+    # cells would be off by the slope times their distance from the points.
+    assert fill.cell > 2 * coverage.cell
+    assert np.sqrt(np.mean(error**2)) < 0.1 and np.abs(error).max() < 0.3

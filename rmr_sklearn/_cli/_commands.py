@@ -197,6 +197,16 @@ def _info(args):
     )
 
 
+def _fill_line(fill):
+    if fill is None:
+        return "none (the tiles predict everywhere)"
+    shape = " x ".join(str(n) for n in fill.values.shape[:2])
+    return (
+        f"biharmonic, {shape} cells of {fill.cell:.4g}; takes over from "
+        f"{fill.near:.4g} to {fill.far:.4g} from the data"
+    )
+
+
 def _tiled_info(args, model):
     """``rmr info`` of a TiledRMR: its tiling and its tiles' models."""
     fmt = "skops" if Path(args.model).suffix.lower() == ".skops" else "pickle"
@@ -229,6 +239,7 @@ def _tiled_info(args, model):
             ),
             ("weight_scale_", ", ".join(f"{scale:.4g}" for scale in scales)),
             ("alpha_", f"{min(alphas):.4g} to {max(alphas):.4g} (per tile)"),
+            ("hole fill", _fill_line(getattr(model, "hole_fill_", None))),
             (
                 "domain_",
                 ", ".join(

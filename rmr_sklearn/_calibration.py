@@ -10,10 +10,11 @@ with data on every side), and a random share of the rows as "gaps". The
 statistics of every group come from one labelled pass; each held-out set's
 model is solved from the total minus its groups. On the held-out rows the
 squared residual over the posterior variance is a function of the distance
-to the nearest training point; fitted as a non-decreasing table with a power
-law beyond it, it multiplies the posterior variance. The same residuals, over
-the calibrated std, give the conformal quantiles of the intervals, one set
-near the data and one away from it.
+to the nearest training point; fitted as a table non-decreasing near the
+data and, apart, away from it, with a power law beyond it, it multiplies
+the posterior variance. The same residuals, over the calibrated std, give
+the conformal quantiles of the intervals, one set near the data and one
+away from it.
 
 Everything here is a plain function on arrays (or the small value
 :class:`UncertaintyCalibration`); it knows nothing of estimators.
@@ -275,7 +276,8 @@ class UncertaintyCalibration:
     knots : ndarray of shape (n_knots,)
         Distances, increasing.
     ratios : ndarray of shape (n_knots, T)
-        The variance ratio at the knots, non-decreasing.
+        The variance ratio at the knots, non-decreasing over the knots near
+        the data and over the others.
     power : ndarray of shape (T,)
         The exponent beyond the last knot.
     near : float

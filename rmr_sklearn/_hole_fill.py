@@ -37,10 +37,10 @@ __all__ = [
 
 # The fill takes over from the model between these many point spacings (see
 # data_spacing) from the nearest training point, a smooth step. Nearer, at
-# the random gaps, the model is the better (bench_holes' DEM: 15.1 m at the
-# gaps either way; the synthetic terrain's 80 m hole: 1.44 m by the model,
-# 1.47 m blended); farther, the fill (the DEM's 10-cell hole: 65.8 m by the
-# model, 33.8 m blended from 1 to 2 spacings, 56.0 m from 1.5 to 3).
+# the random gaps, the model is the better: blended so, no gap RMSE of
+# bench_hole_fill's scenarios changed by more than 0.2%. Farther, the fill:
+# the DEM's 10-cell hole was 65.8 m by the model, 33.8 m blended from 1 to 2
+# spacings, 56.0 m from 1.5 to 3 (with every empty cell solved for).
 FILL_NEAR, FILL_FAR = 1.0, 2.0
 
 # Rows of one block of the pass that bins rows into cells.
@@ -187,6 +187,8 @@ def biharmonic_fill(values, known):
     laplacian = _grid_laplacian(*known.shape)
     system = (laplacian @ laplacian).tocsr()
     unknown, anchored = ~known.ravel(), known.ravel()
+    if not unknown.any():
+        return values
     flat = values.reshape(known.size, -1)
     right = -(system[unknown][:, anchored] @ flat[anchored])
     filled = flat.copy()
@@ -225,7 +227,7 @@ class HoleFill:
     known : Coverage
         The cells holding training rows of positive weight, whose distance
         says how far a point is from the data.
-    values : ndarray of shape (n_x, n_y, n_targets)
+    values : ndarray of shape (n_x, n_y, n_targets), float32
         The fill at the centres of the cells of its raster.
     origin : ndarray of shape (2,)
         The fill raster's lower-left corner.
@@ -257,7 +259,10 @@ class HoleFill:
         return np.column_stack(
             [
                 ndimage.map_coordinates(
-                    self.values[..., k], index.T, order=1, mode="nearest"
+                    self.values[..., k].astype(np.float64),
+                    index.T,
+                    order=1,
+                    mode="nearest",
                 )
                 for k in range(self.values.shape[-1])
             ]
@@ -303,12 +308,15 @@ def fill_holes(sums):
     means = targets / np.where(anchored, weight, 1.0)[..., None]
     values = np.where(anchored[..., None], means, 0.0)
     between, local = _between_points(weight, means, spacing / cell)
-    values[between] = local[between]
+    if between.any():
+        values[between] = local[between]
     values = biharmonic_fill(values, anchored | between)
     reach = max(spacing, sums.cell)
     return HoleFill(
         Coverage(sums.origin, sums.cell, known.shape, np.packbits(known, axis=None)),
-        values,
+        # Kept in float32: 225 KB for the DEM's 256 x 220 cells, not 450
+        # (its tiles' coefficients are 256 KB), to 1e-7 of the surface.
+        values.astype(np.float32),
         sums.origin,
         cell,
         FILL_NEAR * reach,
@@ -322,8 +330,9 @@ def _between_points(weight, means, spacing):
     means around it, Gaussian-weighted (a local linear regression, which
     keeps the slope at a hole's edge where a local mean would flatten it).
     Left to the sparse solve, these cells between the points were most of
-    its unknowns (0.44 s for the synthetic terrain's 20,000 points, 0.06 s
-    without them) and filled its 160 m hole at 15.4 m against 12.6 m."""
+    its unknowns (0.44 s for the synthetic terrain's 20,000 points, 0.07 s
+    without them) and filled its seed-0 160 m hole at 15.4 m against
+    12.8 m."""
     holding = weight > 0
     between = ~holding & (ndimage.distance_transform_edt(~holding) <= spacing)
     if not between.any():

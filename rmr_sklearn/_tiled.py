@@ -148,9 +148,9 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         tiles between 1 and 2 point spacings from the nearest training point
         (a smooth step). Inside a hole the tiles' random features follow no
         data: in ``benchmarks/bench_hole_fill.py`` the fill took the DEM's
-        holes from 65.8, 270 and 318 m RMSE to 33.8, 53.0 and 172 m, and
+        holes from 65.8, 270 and 318 m RMSE to 32.8, 43.5 and 175 m, and
         lost where the tiles carried the terrain's structure into a hole
-        (6.57 to 18.6 m). None: the tiles predict everywhere. Inputs that are
+        (6.57 to 16.2 m). None: the tiles predict everywhere. Inputs that are
         not 2-d have no fill.
     n_jobs : int, default=None
         Tiles fitted and evaluated on this many threads (each tile's engine

@@ -105,11 +105,11 @@ class CalibratesPredictions:
         side) and a random tenth of the rows (gaps). One pass sums the
         statistics of every group, and each held-out set's model is solved
         from the others with this model's penalty. On the held-out rows the
-        squared residual over the posterior variance is fitted as a
-        non-decreasing function of the distance to the training points; it
-        then multiplies the posterior variance in :meth:`predict`
-        (``return_std=True``) and :meth:`predict_grid`. The residuals over
-        that std give the split-conformal quantiles of
+        squared residual over the posterior variance is fitted as a function
+        of the distance to the training points (non-decreasing near the data
+        and, apart, away from it); it then multiplies the posterior variance
+        in :meth:`predict` (``return_std=True``) and :meth:`predict_grid`.
+        The residuals over that std give the split-conformal quantiles of
         :meth:`predict_interval`. It costs about one fit.
 
         Read more in the :ref:`User Guide <calibrated_uncertainty>`.

@@ -392,7 +392,7 @@ def _tiled(**params):
 def _assert_same_tiled(left, right, *, same_raster=True):
     assert left.tiling_.shape == right.tiling_.shape
     if same_raster:  # the hole fill, from the cells' sums of the chunks
-        assert_allclose(left.hole_fill_.values, right.hole_fill_.values, rtol=1e-9)
+        assert_allclose(left.hole_fill_.values, right.hole_fill_.values, rtol=1e-6)
     for a, b in zip(left.tiles_, right.tiles_, strict=True):
         assert a.weight_scale_ == b.weight_scale_
         assert_allclose(a.alpha_, b.alpha_, rtol=1e-9)

@@ -151,3 +151,18 @@ def test_cells_between_scattered_points_continue_their_plane():
     # cells would be off by the slope times their distance from the points.
     assert fill.cell > 2 * coverage.cell
     assert np.sqrt(np.mean(error**2)) < 0.1 and np.abs(error).max() < 0.3
+
+
+def test_a_fill_with_no_cell_left_to_solve():
+    # Cells between the points are filled locally; with no hole there is
+    # nothing left for the sparse solve.
+    values = np.arange(12.0).reshape(3, 4, 1)
+    np.testing.assert_array_equal(
+        biharmonic_fill(values, np.ones((3, 4), bool)), values
+    )
+    X, _ = _holed_grid(step=2.0, hole=(-1.0, -1.0))
+    coverage = Coverage.of_points(X, bounding_box(X))
+    fill = fill_holes(cell_sums(X, _plane(X)[:, None], None, coverage)[0])
+    assert np.all(np.isfinite(fill.values))
+    model = np.zeros((len(X), 1))
+    np.testing.assert_array_equal(fill.blended(X, model), model)

@@ -333,5 +333,7 @@ def test_partial_fit_adds_to_the_hole_fill(holed_survey):
     stream = TiledRMR(_fixed_tile(), tile_size=4.0, random_state=0)
     for rows in np.array_split(order, 4):
         stream.partial_fit(X[rows], y[rows])
-    np.testing.assert_allclose(stream.hole_fill_.values, whole.hole_fill_.values)
+    np.testing.assert_allclose(
+        stream.hole_fill_.values, whole.hole_fill_.values, rtol=1e-6
+    )
     np.testing.assert_allclose(stream.predict(inside), whole.predict(inside), atol=1e-9)

@@ -1,16 +1,17 @@
 """Filling the holes of 2-d data: a biharmonic surface anchored on the
-training rows' mean target per cell of the coverage raster, blended into a
+training rows around each cell of the coverage raster, blended into a
 model's predictions by the distance to the data.
 
 Inside a hole the features of a random mapping model are pinned by data on
 one side only, and their sum follows no data: on the synthetic terrains of
 ``benchmarks/bench_hole_fill.py`` a tiled model filled 160 m holes at 74-104
 m RMSE where cubic griddata gets 8-10 m. The surface of least squared
-Laplacian through the data's cell means (a discrete thin-plate spline, one
-sparse solve) carries the slopes at a hole's edge across it, as a surveyor's
-minimum-curvature gridding does. Its statistics are per-cell sums of weights
-and weighted targets, additive like the models' own: ``partial_fit``, dask
-chunks and the calibration's held-out sets add and subtract them.
+Laplacian through the data's cells (a discrete thin-plate spline, one sparse
+solve for the cells of the holes) carries the slopes at a hole's edge across
+it, as a surveyor's minimum-curvature gridding does. Its statistics are
+per-cell sums of weights, weighted targets and weighted moments of the
+rows' positions, additive like the models' own: ``partial_fit``, dask
+chunks and the calibration's held-out sets add them up.
 
 Plain functions on arrays and a :class:`~rmr_sklearn._domain.Coverage`; they
 know nothing of estimators.
@@ -50,7 +51,11 @@ _BLOCK_ROWS = 2**16
 @dataclass(frozen=True)
 class CellSums:
     """Per cell of a coverage raster, the training rows of positive weight,
-    their weight and their weighted targets: additive statistics.
+    their weight, their weighted targets and the weighted moments of their
+    positions: additive statistics.
+
+    Positions are in cells from the raster's origin, ``(x - origin) / cell``,
+    so that the fill places each row where it is, not at its cell's centre.
 
     Attributes
     ----------
@@ -64,6 +69,11 @@ class CellSums:
         Their summed weight.
     targets : ndarray of shape (n_x, n_y, n_targets)
         Their summed weighted targets.
+    moments : ndarray of shape (n_x, n_y, 5)
+        Their summed weighted ``i``, ``j``, ``i²``, ``i j`` and ``j²``
+        (positions ``(i, j)``).
+    target_moments : ndarray of shape (n_x, n_y, n_targets, 2)
+        Their summed weighted ``i y`` and ``j y``.
     """
 
     origin: np.ndarray
@@ -71,6 +81,8 @@ class CellSums:
     rows: np.ndarray
     weight: np.ndarray
     targets: np.ndarray
+    moments: np.ndarray
+    target_moments: np.ndarray
 
     def __add__(self, other):
         return CellSums(
@@ -79,6 +91,8 @@ class CellSums:
             self.rows + other.rows,
             self.weight + other.weight,
             self.targets + other.targets,
+            self.moments + other.moments,
+            self.target_moments + other.target_moments,
         )
 
     def on(self, coverage):
@@ -90,18 +104,46 @@ class CellSums:
             and self.rows.shape == coverage.shape
         ):
             return self
+        scale = self.cell / coverage.cell
+        shift = (self.origin - coverage.origin) / coverage.cell
+        moments, target_moments = _affine_moments(self, scale, shift)
         ix, iy = np.nonzero(self.rows)
         centres = self.origin + (np.column_stack([ix, iy]) + 0.5) * self.cell
-        flat = _cell_index(centres, coverage)
-        (moved,) = _binned(
-            flat,
+        columns = _columns(
             self.rows[ix, iy],
             self.weight[ix, iy],
             self.targets[ix, iy],
-            coverage,
-            n_groups=1,
+            moments[ix, iy],
+            target_moments[ix, iy],
         )
+        (moved,) = _binned(_cell_index(centres, coverage), columns, coverage, 1)
         return moved
+
+
+def _affine_moments(sums, scale, shift):
+    """The position moments of ``sums`` in coordinates ``scale * i + shift``
+    (per axis ``shift``): ``(moments, target_moments)``."""
+    w, (si, sj, sii, sij, sjj) = sums.weight, np.moveaxis(sums.moments, -1, 0)
+    (bi, bj), a = shift, scale
+    moments = np.stack(
+        [
+            a * si + bi * w,
+            a * sj + bj * w,
+            a * a * sii + 2 * a * bi * si + bi * bi * w,
+            a * a * sij + a * bj * si + a * bi * sj + bi * bj * w,
+            a * a * sjj + 2 * a * bj * sj + bj * bj * w,
+        ],
+        axis=-1,
+    )
+    z = sums.targets
+    target_moments = np.stack(
+        [
+            a * sums.target_moments[..., 0] + bi * z,
+            a * sums.target_moments[..., 1] + bj * z,
+        ],
+        axis=-1,
+    )
+    return moments, target_moments
 
 
 def cell_sums(X, Y, sample_weight, coverage, labels=None, n_groups=1):
@@ -118,17 +160,32 @@ def cell_sums(X, Y, sample_weight, coverage, labels=None, n_groups=1):
     for start in range(0, n_samples, _BLOCK_ROWS):
         block = slice(start, start + _BLOCK_ROWS)
         positive = weight[block] > 0
-        flat = _cell_index(X[block], coverage)[positive]
+        X_block = np.asarray(X[block], np.float64)[positive]
+        flat = _cell_index(X_block, coverage)
         flat = flat + size * np.asarray(labels[block])[positive]
         w = weight[block][positive]
-        weighted = Y[block][positive] * w[:, None]
-        part = _binned(flat, np.ones_like(w), w, weighted, coverage, n_groups)
+        i, j = ((X_block - coverage.origin) / coverage.cell).T
+        wy = Y[block][positive] * w[:, None]
+        columns = _columns(
+            np.ones_like(w),
+            w,
+            wy,
+            np.column_stack([w * i, w * j, w * i * i, w * i * j, w * j * j]),
+            np.stack([wy * i[:, None], wy * j[:, None]], axis=-1),
+        )
+        part = _binned(flat, columns, coverage, n_groups)
         if totals is not None:
             part = [a + b for a, b in zip(totals, part, strict=True)]
         totals = part
     if totals is None:  # no rows
-        empty = np.zeros((0, Y.shape[1]))
-        totals = _binned(np.zeros(0, np.intp), [], [], empty, coverage, n_groups)
+        n_targets = Y.shape[1]
+        columns = _columns(
+            *(
+                np.zeros((0, *tail))
+                for tail in [(), (), (n_targets,), (5,), (n_targets, 2)]
+            )
+        )
+        totals = _binned(np.zeros(0, np.intp), columns, coverage, n_groups)
     return totals
 
 
@@ -145,21 +202,40 @@ def _cell_index(X, coverage):
     return np.ravel_multi_index(tuple(index.T), coverage.shape)
 
 
-def _binned(flat, rows, weight, targets, coverage, n_groups):
-    """Sums per (group, cell) of flat index ``flat`` (group * cells + cell),
-    as one CellSums per group."""
-    size = int(np.prod(coverage.shape))
-    length = n_groups * size
+def _columns(rows, weight, targets, moments, target_moments):
+    """The per-row quantities a CellSums sums, as one (n, k) array."""
+    n = len(rows)
+    return np.column_stack(
+        [
+            rows,
+            weight,
+            targets.reshape(n, -1),
+            moments.reshape(n, -1),
+            target_moments.reshape(n, -1),
+        ]
+    )
 
-    def binned(values):
-        sums = np.bincount(flat, weights=values, minlength=length)
-        return sums.reshape(n_groups, *coverage.shape)
 
-    rows, weight = binned(np.asarray(rows, float)), binned(np.asarray(weight, float))
-    targets = np.stack([binned(column) for column in np.asarray(targets).T], axis=-1)
+def _binned(flat, columns, coverage, n_groups):
+    """Sums of ``columns`` (see :func:`_columns`) per (group, cell) of flat
+    index ``flat`` (group * cells + cell), as one CellSums per group."""
+    length = n_groups * int(np.prod(coverage.shape))
+    sums = np.stack(
+        [np.bincount(flat, weights=c, minlength=length) for c in columns.T], axis=-1
+    ).reshape(n_groups, *coverage.shape, -1)
+    n_targets = (sums.shape[-1] - 7) // 3
+    t = 2 + n_targets
     return [
-        CellSums(coverage.origin, coverage.cell, rows[g], weight[g], targets[g])
-        for g in range(n_groups)
+        CellSums(
+            coverage.origin,
+            coverage.cell,
+            group[..., 0],
+            group[..., 1],
+            group[..., 2:t],
+            group[..., t : t + 5],
+            group[..., t + 5 :].reshape(*coverage.shape, n_targets, 2),
+        )
+        for group in sums
     ]
 
 
@@ -302,15 +378,9 @@ def fill_holes(sums):
     # coverage's cells: a raster mostly to solve for is slow (1.8 s for
     # 1,000 points on 256 x 256 cells) and large to keep.
     factor = max(1, int(spacing // sums.cell))
-    cell = sums.cell * factor
-    weight, targets = _coarsened(sums.weight, factor), _coarsened(sums.targets, factor)
-    anchored = weight > 0
-    means = targets / np.where(anchored, weight, 1.0)[..., None]
-    values = np.where(anchored[..., None], means, 0.0)
-    between, local = _between_points(weight, means, spacing / cell)
-    if between.any():
-        values[between] = local[between]
-    values = biharmonic_fill(values, anchored | between)
+    coarse = _coarsened_sums(sums, factor)
+    values, anchored = _anchors(coarse, spacing / coarse.cell)
+    values = biharmonic_fill(values, anchored)
     reach = max(spacing, sums.cell)
     return HoleFill(
         Coverage(sums.origin, sums.cell, known.shape, np.packbits(known, axis=None)),
@@ -318,40 +388,42 @@ def fill_holes(sums):
         # (its tiles' coefficients are 256 KB), to 1e-7 of the surface.
         values.astype(np.float32),
         sums.origin,
-        cell,
+        coarse.cell,
         FILL_NEAR * reach,
         FILL_FAR * reach,
     )
 
 
-def _between_points(weight, means, spacing):
-    """The empty cells within ``spacing`` (in cells) of a cell holding data,
-    and the fill there: the intercept of the plane fitted through the cells'
-    means around it, Gaussian-weighted (a local linear regression, which
-    keeps the slope at a hole's edge where a local mean would flatten it).
-    Left to the sparse solve, these cells between the points were most of
-    its unknowns (0.44 s for the synthetic terrain's 20,000 points, 0.07 s
-    without them) and filled its seed-0 160 m hole at 15.4 m against
-    12.8 m."""
+def _anchors(sums, spacing):
+    """The fill's fixed values at the cells' centres (n_x, n_y, T) and
+    which cells they are: the cells holding data, and the empty ones within
+    ``spacing`` (in cells) of one, between the points. Each takes the plane
+    fitted through the points around it (Gaussian weights, the points where
+    they are): a cell holding data its mean moved along that plane from its
+    points' centroid to its centre, an empty one the plane's value there (a
+    local mean would flatten the slope at a hole's edge). Left to the sparse
+    solve, the cells between the points were most of its unknowns (0.44 s
+    for the synthetic terrain's 20,000 points, 0.07 s without them). With
+    each mean at its cell's centre, that terrain's seed-0 160 m hole was
+    filled at 12.8 m, against 7.3 m with the points where they are."""
+    weight = sums.weight
     holding = weight > 0
     between = ~holding & (ndimage.distance_transform_edt(~holding) <= spacing)
-    if not between.any():
-        return between, None
     sigma = max(spacing, 1.0)
+    centre_i, centre_j = np.meshgrid(
+        *(np.arange(n) + 0.5 for n in weight.shape), indexing="ij"
+    )
 
     def smoothed(field):
-        return ndimage.gaussian_filter(field, sigma, mode="constant")[between]
+        return ndimage.gaussian_filter(field, sigma, mode="constant")
 
-    # Moments about each cell of the weights at offsets (u, v) = (i - i0, j - j0).
-    axes = (np.arange(n, dtype=float) for n in weight.shape)
-    i, j = np.meshgrid(*axes, indexing="ij")
-    i0, j0 = i[between], j[between]
-    s, si, sj = smoothed(weight), smoothed(weight * i), smoothed(weight * j)
-    sii, sij, sjj = (smoothed(weight * a * b) for a, b in ((i, i), (i, j), (j, j)))
-    su, sv = si - i0 * s, sj - j0 * s
-    suu = sii - 2 * i0 * si + i0**2 * s
-    svv = sjj - 2 * j0 * sj + j0**2 * s
-    suv = sij - i0 * sj - j0 * si + i0 * j0 * s
+    # Moments about each cell's centre (ci, cj) of the smoothed points.
+    s = smoothed(weight)
+    si, sj, sii, sij, sjj = (smoothed(m) for m in np.moveaxis(sums.moments, -1, 0))
+    su, sv = si - centre_i * s, sj - centre_j * s
+    suu = sii - 2 * centre_i * si + centre_i**2 * s
+    svv = sjj - 2 * centre_j * sj + centre_j**2 * s
+    suv = sij - centre_i * sj - centre_j * si + centre_i * centre_j * s
     # A slight ridge on the slopes: a cell whose neighbours lie on a line
     # gets their mean there rather than an unstable plane.
     ridge = 1e-3 * s
@@ -363,19 +435,44 @@ def _between_points(weight, means, spacing):
         ],
         axis=-2,
     )
-    reached = s > 1e-12 * weight.max()  # within the Gaussian's reach
-    local = np.zeros(means.shape)
-    for k in range(means.shape[-1]):
-        z = weight * np.where(holding, means[..., k], 0.0)
-        sz, siz, sjz = smoothed(z), smoothed(z * i), smoothed(z * j)
-        right = np.stack([sz, siz - i0 * sz, sjz - j0 * sz], axis=-1)
-        plane = np.linalg.solve(system[reached], right[reached][..., None])
-        values = np.zeros(len(i0))
-        values[reached] = plane[:, 0, 0]
-        local[..., k][between] = values
-    cells = np.zeros_like(between)
-    cells[between] = reached
-    return cells, local
+    planned = (holding | between) & (s > 1e-12 * weight.max())
+    system = system[planned]
+    n_targets = sums.targets.shape[-1]
+    values = np.zeros((*weight.shape, n_targets))
+    at_points = np.where(holding, weight, 1.0)
+    centroid = [sums.moments[..., k] / at_points for k in (0, 1)]
+    for t in range(n_targets):
+        sz = smoothed(sums.targets[..., t])
+        siz, sjz = (smoothed(sums.target_moments[..., t, k]) for k in (0, 1))
+        right = np.stack([sz, siz - centre_i * sz, sjz - centre_j * sz], axis=-1)
+        plane = np.linalg.solve(system, right[planned][..., None])[..., 0]
+        intercept, slope_i, slope_j = np.zeros((3, *weight.shape))
+        intercept[planned], slope_i[planned], slope_j[planned] = plane.T
+        mean = sums.targets[..., t] / at_points
+        moved = (
+            mean
+            + slope_i * (centre_i - centroid[0])
+            + slope_j * (centre_j - centroid[1])
+        )
+        values[..., t] = np.where(holding, moved, intercept)
+    anchored = holding | (between & planned)
+    return values, anchored
+
+
+def _coarsened_sums(sums, factor):
+    """``sums`` on the raster of cells ``factor`` times larger (same
+    origin)."""
+    if factor == 1:
+        return sums
+    moments, target_moments = _affine_moments(sums, 1.0 / factor, np.zeros(2))
+    return CellSums(
+        sums.origin,
+        sums.cell * factor,
+        *(
+            _coarsened(field, factor)
+            for field in (sums.rows, sums.weight, sums.targets, moments, target_moments)
+        ),
+    )
 
 
 def _coarsened(values, factor):

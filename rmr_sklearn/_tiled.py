@@ -143,8 +143,8 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
     hole_fill : {"biharmonic"} or None, default="biharmonic"
         For 2-d coordinates, how points far from the training data are
         predicted. "biharmonic": by the surface of least squared Laplacian
-        through the training rows' mean target per cell of the coverage
-        raster (cells of about a point spacing), which takes over from the
+        through the training rows, anchored per cell of the coverage raster
+        (cells of about a point spacing), which takes over from the
         tiles between 1 and 2 point spacings from the nearest training point
         (a smooth step). Inside a hole the tiles' random features follow no
         data: in ``benchmarks/bench_hole_fill.py`` the fill took the DEM's

@@ -146,11 +146,33 @@ def test_cells_between_scattered_points_continue_their_plane():
     fill = fill_holes(sums)
     points = rng.uniform(2, 48, size=(2000, 2))
     error = fill.at(points)[:, 0] - _plane(points)
-    # Each cell's mean stands at its centre, up to half a fill cell (0.29)
-    # from its points, on a slope of 0.56; the local means of the empty
-    # cells would be off by the slope times their distance from the points.
+    # The planes place each point where it is: with each cell's mean at its
+    # centre, up to half a fill cell (0.29) from its points on a slope of
+    # 0.56, the error was 0.052 RMS.
     assert fill.cell > 2 * coverage.cell
-    assert np.sqrt(np.mean(error**2)) < 0.1 and np.abs(error).max() < 0.3
+    assert np.sqrt(np.mean(error**2)) < 0.005 and np.abs(error).max() < 0.02
+
+
+def test_position_moments_follow_the_raster():
+    rng = np.random.RandomState(6)
+    X = rng.uniform(0, 10, size=(800, 2))
+    Y = np.column_stack([_plane(X), X[:, 1]])
+    small = Coverage.of_points(X, bounding_box(X))
+    larger = Coverage.of_points(X, np.array([[-5.0, 12.0], [-1.0, 20.0]]))
+    (on_small,) = cell_sums(X, Y, None, small)
+    (on_larger,) = cell_sums(X, Y, None, larger)
+    moved = on_small.on(larger)
+    for name in ("moments", "target_moments"):
+        np.testing.assert_allclose(
+            getattr(moved, name).sum(axis=(0, 1)),
+            getattr(on_larger, name).sum(axis=(0, 1)),
+        )
+    # Each row's position, in cells from the origin.
+    (one,) = cell_sums(X[:1], Y[:1], None, small)
+    i, j = (X[0] - small.origin) / small.cell
+    np.testing.assert_allclose(
+        one.moments.sum(axis=(0, 1)), [i, j, i * i, i * j, j * j]
+    )
 
 
 def test_a_fill_with_no_cell_left_to_solve():

@@ -148,9 +148,9 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         tiles between 1 and 2 point spacings from the nearest training point
         (a smooth step). Inside a hole the tiles' random features follow no
         data: in ``benchmarks/bench_hole_fill.py`` the fill took the DEM's
-        holes from 65.8, 270 and 318 m RMSE to 32.8, 43.5 and 175 m, and
+        holes from 65.8, 270 and 318 m RMSE to 32.4, 41.4 and 175 m, and
         lost where the tiles carried the terrain's structure into a hole
-        (6.57 to 16.2 m). None: the tiles predict everywhere. Inputs that are
+        (6.57 to 16.1 m). None: the tiles predict everywhere. Inputs that are
         not 2-d have no fill.
     n_jobs : int, default=None
         Tiles fitted and evaluated on this many threads (each tile's engine
@@ -219,7 +219,11 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
     batches give the model of one ``fit`` on all of them, to rounding. The
     shared "auto" weight scale is fixed by the first batch that fills a
     tile. Rows outside a tiling fixed by the first batch are fitted by the
-    edge tiles (whose weights reach to infinity), with a warning.
+    edge tiles (whose weights reach to infinity), with a warning. The hole
+    fill's cell sums are added batch by batch too, on the coverage raster of
+    the batches so far (when a batch widens the box, each cell's sums move
+    to the new raster's cell holding its centre, as its coverage does); the
+    first batch decides whether there is a fill.
 
     Dask arrays are fitted chunk by chunk on the workers: each chunk's rows
     are routed to their tiles, whose counts, boxes and samples (the same

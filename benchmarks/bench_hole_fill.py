@@ -4,9 +4,9 @@ the holes of every hole scenario (``bench_holes.py``'s, and the synthetic
 terrain at three seeds).
 
 The fill is the surface of least squared Laplacian through the training
-rows' mean target per cell of the coverage raster (cells of about a point
-spacing); it takes over from the tiles between 1 and 2 point spacings from
-the data. The table gives each region's RMSE and the seconds the fill took
+rows, anchored per cell of the coverage raster (cells of about a point
+spacing); it takes over from the tiles between 0.75 and 2 point spacings
+from the data. The table gives each region's RMSE and the seconds the fill took
 (its cell sums and its sparse solve, within the fit).
 
     python benchmarks/bench_hole_fill.py [--only dem window ...] [--planet PATH]

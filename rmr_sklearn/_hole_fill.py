@@ -38,11 +38,12 @@ __all__ = [
 
 # The fill takes over from the model between these many point spacings (see
 # data_spacing) from the nearest training point, a smooth step. Nearer, at
-# the random gaps, the model is the better: blended so, no gap RMSE of
-# bench_hole_fill's scenarios changed by more than 0.2%. Farther, the fill:
-# the DEM's 10-cell hole was 65.8 m by the model, 33.8 m blended from 1 to 2
-# spacings, 56.0 m from 1.5 to 3 (with every empty cell solved for).
-FILL_NEAR, FILL_FAR = 1.0, 2.0
+# the random gaps, the model is the better; farther, the fill. Over
+# bench_hole_fill's scenarios, from 0.75 to 2 the gaps' RMSE rose by at most
+# 0.6% (the synthetic terrains' scattered points) and the DEM's 10-cell hole
+# was 29.3 m (65.8 m by the model alone); from 1 to 2, 0.3% and 32.4 m; from
+# 0.75 to 1.5, 2.7% and 26.5 m; from 1.5 to 3 (an earlier fill), 56.0 m.
+FILL_NEAR, FILL_FAR = 0.75, 2.0
 
 # Rows of one block of the pass that bins rows into cells.
 _BLOCK_ROWS = 2**16

@@ -144,9 +144,9 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         For 2-d coordinates, how points far from the training data are
         predicted. "biharmonic": by the surface of least squared Laplacian
         through the training rows, anchored per cell of the coverage raster
-        (cells of about a point spacing), which takes over from the
-        tiles between 1 and 2 point spacings from the nearest training point
-        (a smooth step). Inside a hole the tiles' random features follow no
+        (cells of about a point spacing), which takes over from the tiles
+        between 0.75 and 2 point spacings from the nearest training point (a
+        smooth step). Inside a hole the tiles' random features follow no
         data: in ``benchmarks/bench_hole_fill.py`` the fill took the DEM's
         holes from 65.8, 270 and 318 m RMSE to 32.4, 41.4 and 175 m, and
         lost where the tiles carried the terrain's structure into a hole

@@ -148,7 +148,7 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         between 0.75 and 2 point spacings from the nearest training point (a
         smooth step). Inside a hole the tiles' random features follow no
         data: in ``benchmarks/bench_hole_fill.py`` the fill took the DEM's
-        holes from 65.8, 270 and 318 m RMSE to 32.4, 41.4 and 175 m, and
+        holes from 65.8, 270 and 318 m RMSE to 29.3, 39.9 and 174 m, and
         lost where the tiles carried the terrain's structure into a hole
         (6.57 to 16.1 m). None: the tiles predict everywhere. Inputs that are
         not 2-d have no fill.

@@ -188,3 +188,13 @@ def test_a_fill_with_no_cell_left_to_solve():
     assert np.all(np.isfinite(fill.values))
     model = np.zeros((len(X), 1))
     np.testing.assert_array_equal(fill.blended(X, model), model)
+
+
+def test_each_target_has_its_own_fill():
+    X, _ = _holed_grid()
+    Y = np.column_stack([_plane(X), np.sin(X[:, 0] / 7.0)])
+    coverage = Coverage.of_points(X, bounding_box(X))
+    both = fill_holes(cell_sums(X, Y, None, coverage)[0])
+    for k in range(2):
+        alone = fill_holes(cell_sums(X, Y[:, k], None, coverage)[0])
+        np.testing.assert_allclose(both.values[..., k], alone.values[..., 0])

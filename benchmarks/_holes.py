@@ -51,6 +51,17 @@ def dem_holes():
     return X, y, holes
 
 
+def dem_central_hole():
+    """The whole jacksboro DEM with a 13.8 km square cut out of its centre,
+    a fifth of its points (the command-line walk-through of the issue "What a
+    terrain user meets at the command line"): ``(X, y, holes)``."""
+    dem = load_jacksboro_dem()
+    X, y = dem.data, dem.target
+    centre = X.min(axis=0) + np.ptp(X, axis=0) / 2
+    side = 13_800.0
+    return X, y, [(centre[0] - side / 2, centre[1] - side / 2, side)]
+
+
 def dem_window_hole():
     """The size of the throwaway experiment that motivated multi-scale
     mappings: an 87 x 61 cell window of the DEM, half its cells kept, one

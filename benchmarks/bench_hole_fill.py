@@ -1,7 +1,9 @@
 """TiledRMR's hole fill, measured: the tiles alone (``hole_fill=None``)
-against the default biharmonic fill, and cubic griddata, at the gaps and in
-the holes of every hole scenario (``bench_holes.py``'s, and the synthetic
-terrain at three seeds).
+against the default biharmonic fill, and linear and cubic griddata (their
+NaN outside the points' hull left out), at the gaps and in the holes of
+every hole scenario (``bench_holes.py``'s, the synthetic terrain at three
+seeds, and the whole DEM with a 13.8 km square cut out of its centre, the
+command line's walk-through).
 
 The fill is the surface of least squared Laplacian through the training
 rows, anchored per cell of the coverage raster (cells of about a point
@@ -18,7 +20,7 @@ import warnings
 
 import numpy as np
 from _common import DEFAULT_PLANET
-from _holes import SEED, cut, hole_scenarios
+from _holes import SEED, cut, dem_central_hole, hole_scenarios
 from scipy.interpolate import griddata
 
 from rmr_sklearn import TiledRMR
@@ -45,14 +47,18 @@ def measure(name, data):
     ]
     for label, mask in regions:
         Xq, yq = X[mask], y[mask]
-        cubic = griddata(X[train], y[train], Xq, method="cubic")
+        linear, cubic = (
+            griddata(X[train], y[train], Xq, method=method)
+            for method in ("linear", "cubic")
+        )
 
         def rmse(values, truth=yq):
             return float(np.sqrt(np.nanmean((values - truth) ** 2)))
 
         print(
-            f"{name:<10}{label:<12}{rmse(bare.predict(Xq)):>10.4g}"
-            f"{rmse(filled.predict(Xq)):>10.4g}{rmse(cubic):>10.4g}{fill_s:>8.2f}",
+            f"{name:<12}{label:<12}{rmse(bare.predict(Xq)):>10.4g}"
+            f"{rmse(filled.predict(Xq)):>10.4g}{rmse(linear):>10.4g}"
+            f"{rmse(cubic):>10.4g}{fill_s:>8.2f}",
             flush=True,
         )
 
@@ -60,11 +66,14 @@ def measure(name, data):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--planet", default=str(DEFAULT_PLANET))
-    scenarios = hole_scenarios(parser.parse_known_args()[0].planet)
+    scenarios = {
+        **hole_scenarios(parser.parse_known_args()[0].planet),
+        "dem-centre": dem_central_hole,
+    }
     parser.add_argument("--only", nargs="+", choices=list(scenarios))
     args = parser.parse_args()
-    header = f"{'data':<10}{'region':<12}{'no fill':>10}{'fill':>10}{'cubic':>10}"
-    print(f"{header}{'fill s':>8}")
+    header = f"{'data':<12}{'region':<12}{'no fill':>10}{'fill':>10}{'linear':>10}"
+    print(f"{header}{'cubic':>10}{'fill s':>8}")
     for name, scenario in scenarios.items():
         if args.only is None or name in args.only:
             data = scenario()

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rmr_sklearn._choosing.splitters import BlockKFold
-from rmr_sklearn._coverage_fields import field_at, grid_field
+from rmr_sklearn._coverage_fields import Raster, field_at, grid_field
 from rmr_sklearn._solve import RidgePosterior, solve_ridge
 from rmr_sklearn._stats import check_gram_fits_memory
 
@@ -253,15 +253,6 @@ def held_out_predictions(feature_map, group_stats, plan, rows, model, with_poste
 
 
 @dataclass(frozen=True)
-class _Raster:
-    """The geometry :func:`field_at` reads from a coverage."""
-
-    origin: np.ndarray
-    cell: float
-    shape: tuple
-
-
-@dataclass(frozen=True)
 class UncertaintyCalibration:
     """A fitted relation between the held-out error and the distance to the
     training points (and the posterior std), and its conformal quantiles.
@@ -342,7 +333,7 @@ class UncertaintyCalibration:
         return grid_field(self.scale_field, self.field_origin, self.field_cell, xs, ys)
 
     def _raster(self):
-        return _Raster(self.field_origin, self.field_cell, self.scale_field.shape)
+        return Raster(self.field_origin, self.field_cell, self.scale_field.shape)
 
     def ratio(self, distance):
         """The variance ratio at ``distance`` (any shape), (..., T)."""

@@ -7,10 +7,14 @@ Plain functions on arrays and a :class:`~rmr_sklearn._domain.Coverage`; they
 know nothing of estimators.
 """
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy import ndimage
 
 __all__ = [
+    "Raster",
+    "cell_index",
     "coarse_axis",
     "field_at",
     "grid_distance",
@@ -118,6 +122,16 @@ def row_distance(coverage, X, hole_near=None):
     return field_at(field, coverage, X)
 
 
+@dataclass(frozen=True)
+class Raster:
+    """The geometry :func:`field_at` reads from a coverage, for fields on
+    rasters of their own."""
+
+    origin: np.ndarray
+    cell: float
+    shape: tuple
+
+
 def field_at(field, coverage, X, *, beyond=True):
     """A cell-centred field of ``coverage``'s raster interpolated bilinearly
     at rows X, constant beyond the centres, plus (``beyond``, for distances)
@@ -189,14 +203,19 @@ def coarse_axis(axis, size=COARSE_GRID_POINTS):
     return np.linspace(axis.min(), axis.max(), size)
 
 
+def cell_index(X, coverage):
+    """The flat index of the cell of ``coverage``'s raster holding each row
+    of X (n, 2); rows outside the raster go to its edge cells."""
+    index = np.floor((np.asarray(X, np.float64) - coverage.origin) / coverage.cell)
+    index = np.clip(index.astype(np.intp), 0, np.array(coverage.shape) - 1)
+    return np.ravel_multi_index(tuple(index.T), coverage.shape)
+
+
 def residual_sums(X, squared, coverage):
     """Per cell of ``coverage``'s raster, the sum of ``squared`` (n,) over
     the rows X in it and their number: two (n_x, n_y) arrays."""
-    shape = np.array(coverage.shape)
-    index = np.floor((np.asarray(X, np.float64) - coverage.origin) / coverage.cell)
-    index = np.clip(index.astype(np.intp), 0, shape - 1)
-    flat = np.ravel_multi_index(tuple(index.T), coverage.shape)
-    size = int(np.prod(shape))
+    flat = cell_index(X, coverage)
+    size = int(np.prod(coverage.shape))
     sums = np.bincount(flat, weights=squared, minlength=size).reshape(coverage.shape)
     counts = np.bincount(flat, minlength=size).reshape(coverage.shape)
     return sums, counts.astype(np.float64)

@@ -23,7 +23,14 @@ import numpy as np
 from scipy import ndimage, sparse
 from scipy.sparse.linalg import splu
 
-from rmr_sklearn._coverage_fields import grid_distance, grid_interpolation, row_distance
+from rmr_sklearn._coverage_fields import (
+    Raster,
+    cell_index,
+    field_at,
+    grid_distance,
+    grid_field,
+    row_distance,
+)
 from rmr_sklearn._domain import Coverage
 
 __all__ = [
@@ -117,7 +124,7 @@ class CellSums:
             moments[ix, iy],
             target_moments[ix, iy],
         )
-        (moved,) = _binned(_cell_index(centres, coverage), columns, coverage, 1)
+        (moved,) = _binned(cell_index(centres, coverage), columns, coverage, 1)
         return moved
 
 
@@ -162,7 +169,7 @@ def cell_sums(X, Y, sample_weight, coverage, labels=None, n_groups=1):
         block = slice(start, start + _BLOCK_ROWS)
         positive = weight[block] > 0
         X_block = np.asarray(X[block], np.float64)[positive]
-        flat = _cell_index(X_block, coverage)
+        flat = cell_index(X_block, coverage)
         flat = flat + size * np.asarray(labels[block])[positive]
         w = weight[block][positive]
         i, j = ((X_block - coverage.origin) / coverage.cell).T
@@ -194,13 +201,6 @@ def chunk_cell_sums(coverage, X, Y, sample_weight, start):
     """The :class:`CellSums` of one validated dask chunk (``start``, its
     first row, unused: the sums do not depend on the rows' order)."""
     return cell_sums(X, Y, sample_weight, coverage)[0]
-
-
-def _cell_index(X, coverage):
-    """The flat index of the cell of ``coverage``'s raster holding each row."""
-    index = np.floor((np.asarray(X, np.float64) - coverage.origin) / coverage.cell)
-    index = np.clip(index.astype(np.intp), 0, np.array(coverage.shape) - 1)
-    return np.ravel_multi_index(tuple(index.T), coverage.shape)
 
 
 def _columns(rows, weight, targets, moments, target_moments):
@@ -332,14 +332,11 @@ class HoleFill:
     def at(self, X):
         """The fill's values at rows X (n, 2), (n, T): bilinear between its
         cells' centres."""
-        index = (np.asarray(X, np.float64) - self.origin) / self.cell - 0.5
+        raster = Raster(self.origin, self.cell, self.values.shape[:2])
         return np.column_stack(
             [
-                ndimage.map_coordinates(
-                    self.values[..., k].astype(np.float64),
-                    index.T,
-                    order=1,
-                    mode="nearest",
+                field_at(
+                    self.values[..., k].astype(np.float64), raster, X, beyond=False
                 )
                 for k in range(self.values.shape[-1])
             ]
@@ -360,11 +357,9 @@ class HoleFill:
         share = self.share(grid_distance(self.known, xs, ys))
         if not share.any():
             return grid
-        centres = [
-            self.origin[axis] + (np.arange(self.values.shape[axis]) + 0.5) * self.cell
-            for axis in (0, 1)
-        ]
-        fill = np.moveaxis(grid_interpolation(self.values, *centres, xs, ys), -1, 0)
+        fill = np.moveaxis(
+            grid_field(self.values, self.origin, self.cell, xs, ys), -1, 0
+        )
         return grid + share * (fill - grid)
 
 

@@ -7,6 +7,7 @@ Plain functions on arrays and a :class:`~rmr_sklearn._domain.Coverage`; they
 know nothing of estimators.
 """
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -118,8 +119,32 @@ def row_distance(coverage, X, hole_near=None):
     outside it. Zeros without a coverage."""
     if coverage is None:
         return np.zeros(len(X))
-    field = _distance_field(coverage.occupied(), coverage.cell, hole_near)
-    return field_at(field, coverage, X)
+    return field_at(_coverage_distance_field(coverage, hole_near), coverage, X)
+
+
+def _coverage_distance_field(coverage, hole_near):
+    """:func:`_distance_field` of a coverage's occupied cells, kept for the
+    coverages last asked about: a prediction of a few rows otherwise spends
+    most of its time on the transform (3 ms of 10 ms for 10 rows of the
+    DEM's tiled model). Read-only."""
+    return _cached_distance_field(
+        coverage.bits.tobytes(),
+        tuple(coverage.shape),
+        float(coverage.cell),
+        None if hole_near is None else float(hole_near),
+    )
+
+
+@functools.lru_cache(maxsize=8)
+def _cached_distance_field(bits, shape, cell, hole_near):
+    occupied = (
+        np.unpackbits(np.frombuffer(bits, dtype=np.uint8), count=shape[0] * shape[1])
+        .reshape(shape)
+        .astype(bool)
+    )
+    field = _distance_field(occupied, cell, hole_near)
+    field.setflags(write=False)
+    return field
 
 
 @dataclass(frozen=True)
@@ -151,7 +176,7 @@ def grid_distance(coverage, xs, ys, hole_near=None):
     (n_y, n_x): separable interpolation, about ``4 n_x n_y`` work."""
     if coverage is None:
         return np.zeros((ys.size, xs.size))
-    field = _distance_field(coverage.occupied(), coverage.cell, hole_near)
+    field = _coverage_distance_field(coverage, hole_near)
     centres = _cell_centres(coverage.origin, coverage.cell, field.shape)
     outside_x = np.maximum(centres[0][0] - xs, 0) + np.maximum(xs - centres[0][-1], 0)
     outside_y = np.maximum(centres[1][0] - ys, 0) + np.maximum(ys - centres[1][-1], 0)

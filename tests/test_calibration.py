@@ -93,6 +93,27 @@ def test_distances_agree_on_rows_and_grids_and_see_holes():
     assert centre[1] < 0.5
 
 
+def test_distances_of_each_coverage_are_their_own_when_remembered():
+    # The distance field is kept between calls: a second coverage of the
+    # same raster (another model's) must get its own, and the first its
+    # own again.
+    X = grid_points()
+    box = np.array([[0.0, 59.0], [0.0, 59.0]])
+    hole = np.all((X >= 20) & (X < 40), axis=1)
+    with_hole = Coverage.of_points(X[~hole], box)
+    whole = Coverage.of_points(X, box)
+    centre = np.array([[29.5, 29.5]])
+    for _ in range(2):
+        assert row_distance(with_hole, centre)[0] == pytest.approx(10.0, abs=1.0)
+        assert row_distance(whole, centre)[0] < 1.0
+        # Scaled by the hole's size off its centre (the same at it).
+        off_centre = centre - [5.0, 0.0]
+        assert (
+            row_distance(with_hole, off_centre, 2.0)[0]
+            > row_distance(with_hole, off_centre)[0]
+        )
+
+
 def test_held_out_distance_leaves_the_groups_out():
     X = grid_points(40)
     labels = (X[:, 0] >= 20).astype(int)  # the right half is group 1

@@ -3,9 +3,10 @@
 
 Each scenario is one of ``bench_holes.py``'s (the same data, holes and a
 random 10% of the other points held out as gaps), plus the synthetic terrain
-of the issue (a 160 m square hole at three seeds). Each default model
-(RMRegressor and TiledRMR) is fitted on the rest, then calibrated on the
-same rows. By model and region (the gaps, each hole):
+of the issue (a 160 m square hole at three seeds) and the whole DEM with the
+13.8 km hole of the command line's walk-through (``dem-centre``). Each
+default model (RMRegressor and TiledRMR) is fitted on the rest, then
+calibrated on the same rows. By model and region (the gaps, each hole):
 
 1. what the held-out error grows with: Spearman's rank correlation of
    |residual| with the distance to the nearest training point, the
@@ -31,7 +32,7 @@ import warnings
 
 import numpy as np
 from _common import DEFAULT_PLANET
-from _holes import SEED, cut, hole_scenarios
+from _holes import SEED, cut, dem_central_hole, hole_scenarios
 from scipy.spatial import cKDTree
 from scipy.stats import spearmanr
 
@@ -181,7 +182,12 @@ def verdicts(rows, model_name):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--planet", default=str(DEFAULT_PLANET))
-    scenarios = hole_scenarios(parser.parse_known_args()[0].planet)
+    scenarios = {
+        **hole_scenarios(parser.parse_known_args()[0].planet),
+        # A hole far larger than the calibration's blocks (an eighth of the
+        # extent): the command line's walk-through, 13.8 km of the DEM.
+        "dem-centre": dem_central_hole,
+    }
     parser.add_argument("--only", nargs="+", choices=[*scenarios, "grid"])
     parser.add_argument("--models", nargs="+", choices=list(MODELS), default=MODELS)
     args = parser.parse_args()

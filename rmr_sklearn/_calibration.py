@@ -12,9 +12,12 @@ model is solved from the total minus its groups. On the held-out rows the
 squared residual over the posterior variance is a function of the distance
 to the nearest training point; fitted as a table non-decreasing near the
 data and, apart, away from it, with a power law beyond it, it multiplies
-the posterior variance. The same residuals, over the calibrated std, give
-the conformal quantiles of the intervals, one set near the data and one
-away from it.
+the posterior variance. For a model that fills its holes the base grows,
+away from the data, with the training targets' variogram (how much the
+terrain varies over the distance to the data), which goes on beyond the
+size of the blocks. The same residuals, over the calibrated std, give the
+conformal quantiles of the intervals, one set near the data and one away
+from it.
 
 Everything here is a plain function on arrays (or the small value
 :class:`UncertaintyCalibration`); it knows nothing of estimators.
@@ -24,6 +27,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.distance import pdist
 
 from rmr_sklearn._choosing.splitters import BlockKFold
 from rmr_sklearn._coverage_fields import Raster, field_at, grid_field
@@ -39,6 +43,8 @@ __all__ = [
     "held_out_predictions",
     "held_out_references",
     "near_distance",
+    "terrain_variogram",
+    "variogram_rows",
 ]
 
 # Blocks per side of the spatial folds (an eighth of the extent, as the holes
@@ -75,6 +81,16 @@ _DEFAULT_POWER, _MAX_POWER = 2.0, 4.0
 # power at least 1 and at most _MAX_STD_POWER.
 MIN_POWER_BLOCKS = 8
 _MAX_STD_POWER = 2.5
+# A model that fills its holes predicts there what the surface around them
+# continues to; its error grows as the terrain varies over the distance to
+# the data, the square root of the semivariogram at that lag, which the
+# blocks' residuals cannot show beyond their own size (bench_uncertainty's
+# DEM, the 4.2 km hole: the error x5 from its edge to its centre, the std
+# calibrated on the posterior x2.4). Estimated from the pairs of this many
+# random rows, in lag bins of at least MIN_VARIOGRAM_PAIRS pairs.
+VARIOGRAM_ROWS = 2000
+VARIOGRAM_BINS = 40
+MIN_VARIOGRAM_PAIRS = 30
 
 
 @dataclass(frozen=True)
@@ -302,6 +318,15 @@ class UncertaintyCalibration:
         Beyond ``near`` the (posterior std * local scale) enters as
         ``reference * (base / reference)**g``, g rising from 1 at ``near`` to
         ``std_power`` at twice it (see :func:`_powered`); None, as it is.
+    variogram_lags : ndarray of shape (n_lags,) or None
+    variogram_std : ndarray of shape (n_lags, T) or None
+        For a model that fills its holes, the square root of the training
+        targets' semivariogram at the lags (:func:`terrain_variogram`), to
+        the power with which the held-out far rows' errors grow with it:
+        beyond ``near`` the base grows from the posterior std to
+        ``std_reference * local scale`` times its growth from ``near`` (see
+        :func:`_grown`), in place of ``std_power``; ``std_reference`` is
+        then the far rows' RMS residual over that (local scale * growth).
     """
 
     knots: np.ndarray
@@ -319,6 +344,8 @@ class UncertaintyCalibration:
     hole_near: float | None = None
     std_power: np.ndarray | None = None
     std_reference: np.ndarray | None = None
+    variogram_lags: np.ndarray | None = None
+    variogram_std: np.ndarray | None = None
 
     def local_scale(self, X):
         """The local scale of the residuals at rows X (n, 2), (n,)."""
@@ -335,21 +362,38 @@ class UncertaintyCalibration:
     def _raster(self):
         return Raster(self.field_origin, self.field_cell, self.scale_field.shape)
 
+    @property
+    def grows_by_lag(self):
+        """Whether :meth:`std` takes the unscaled distance (``lag``)."""
+        return self.variogram_std is not None and self.hole_near is not None
+
     def ratio(self, distance):
         """The variance ratio at ``distance`` (any shape), (..., T)."""
         return _ratio(self.knots, self.ratios, self.power, distance)
 
-    def std(self, posterior_std, distance, local_scale=None):
+    def std(self, posterior_std, distance, local_scale=None, lag=None):
         """The calibrated std from the posterior std (..., T), or None when
-        it is not a feature, the distance (...) and the local scale (...)."""
+        it is not a feature, the distance (...), the local scale (...) and,
+        for a model that fills its holes, the distance to the data unscaled
+        by the hole's size (``lag``, default ``distance``)."""
         scale = np.sqrt(self.ratio(distance))
         base = np.ones_like(scale) if posterior_std is None else posterior_std
-        if local_scale is not None:
-            base = base * np.asarray(local_scale)[..., None]
-        powered = _powered(
-            base, distance, self.near, self.std_power, self.std_reference
-        )
-        return powered * scale
+        local = np.ones(scale.shape[:-1]) if local_scale is None else local_scale
+        base = base * np.asarray(local)[..., None]
+        if self.variogram_std is not None:
+            grown = _grown(
+                base,
+                local,
+                distance if lag is None else lag,
+                self.near,
+                (self.variogram_lags, self.variogram_std),
+                self.std_reference,
+            )
+        else:
+            grown = _powered(
+                base, distance, self.near, self.std_power, self.std_reference
+            )
+        return grown * scale
 
     def quantile(self, coverage):
         """The conformal quantile of each class at ``coverage``, (2, T): the
@@ -399,6 +443,8 @@ def fit_calibration(
     field=None,
     block=None,
     hole_near=None,
+    variogram=None,
+    lag=None,
 ):
     """The :class:`UncertaintyCalibration` of held-out residuals.
 
@@ -431,6 +477,14 @@ def fit_calibration(
     hole_near : float, default=None
         Whether (and beyond which distance) ``distance`` is
         :func:`hole_scaled`, to keep for the distances of new points.
+    variogram : tuple, default=None
+        ``(lags, std)`` of :func:`terrain_variogram`, for a model that fills
+        its holes: away from the data the base grows with it (see
+        :func:`_grown`) instead of as a power of the posterior std.
+    lag : ndarray of shape (n,), default=None
+        With ``variogram``, each row's distance to its model's training
+        points unscaled by the hole's size (the variogram's lag); None is
+        ``distance``.
 
     Returns
     -------
@@ -438,20 +492,37 @@ def fit_calibration(
     """
     residuals = np.asarray(residuals, dtype=np.float64)
     distance = np.asarray(distance, dtype=np.float64)
+    lag = distance if lag is None else np.asarray(lag, dtype=np.float64)
     local_scale = np.ones(len(distance)) if local_scale is None else local_scale
     kept = np.ones(len(distance), dtype=bool)
     if gap is not None:
         kept = np.asarray(gap) | (distance > near)
-    residuals, distance, local_scale = (
+    residuals, distance, lag, local_scale = (
         residuals[kept],
         distance[kept],
+        lag[kept],
         local_scale[kept],
     )
     block = None if block is None else np.asarray(block)[kept]
     base = np.ones_like(residuals) if posterior_std is None else posterior_std[kept]
     base = np.maximum(base * local_scale[:, None], 1e-300)
-    std_power, std_reference = _std_power(residuals, base, distance > near, block)
-    base = _powered(base, distance, near, std_power, std_reference)
+    far_rows = distance > near
+    if variogram is None:
+        std_power, std_reference = _std_power(residuals, base, far_rows, block)
+        base = _powered(base, distance, near, std_power, std_reference)
+    else:
+        std_power, std_reference = None, None
+        if far_rows.any():
+            # In the residuals' units: the tiles' posterior std in a filled
+            # hole says nothing of the fill's error (the DEM walk-through's
+            # far rows: a posterior std of 1,314 m, errors of 25 to 116 m).
+            scaled = residuals[far_rows] / local_scale[far_rows, None]
+            variogram = _held_out_growth(variogram, scaled, lag[far_rows])
+            growth = _variogram_at(variogram, lag[far_rows]) / _variogram_at(
+                variogram, near
+            )
+            std_reference = np.sqrt(np.mean((scaled / growth) ** 2, axis=0))
+        base = _grown(base, local_scale, lag, near, variogram, std_reference)
     z2 = (residuals / base) ** 2
     bins = _distance_bins(distance, near)
     knots = np.array([distance[rows].mean() for rows in bins])
@@ -487,6 +558,7 @@ def fit_calibration(
         hole_near,
         std_power,
         std_reference,
+        *((None, None) if variogram is None else variogram),
     )
 
 
@@ -529,19 +601,121 @@ def _powered(base, distance, near, power, reference):
     """``base`` (..., T) beyond ``near``: ``reference * (base /
     reference)**g``, the exponent g rising linearly from 1 at ``near`` to
     ``power`` at twice ``near`` (``base`` itself when ``power`` is None)."""
-    if power is None:
+    beyond = None if power is None else _beyond_near(base, distance, near)
+    if beyond is None:
         return base
+    base, _, far, ramp = beyond
+    exponent = 1.0 + (np.asarray(power) - 1.0) * ramp
+    powered = base.copy()
+    powered[far] = reference * (base[far] / reference) ** exponent
+    return powered
+
+
+def _beyond_near(base, distance, near):
+    """``(base, d, far, ramp)``: ``base`` (..., T) as floats, ``distance``
+    broadcast to its points, which of them are beyond ``near`` and, for
+    those, a ramp (n_far, 1) from 0 at ``near`` to 1 at twice it; None when
+    none is beyond (only the far points change: on a grid, mostly few)."""
     base = np.asarray(base, dtype=np.float64)
     d = np.broadcast_to(np.asarray(distance, dtype=np.float64), base.shape[:-1])
     far = d > near
     if not far.any():
-        return base
-    # Only the far points change (on a grid, mostly few of them).
+        return None
     ramp = np.clip((d[far] - near) / max(near, np.finfo(np.float64).tiny), 0.0, 1.0)
-    exponent = 1.0 + (np.asarray(power) - 1.0) * ramp[:, None]
-    powered = base.copy()
-    powered[far] = reference * (base[far] / reference) ** exponent
-    return powered
+    return base, d, far, ramp[:, None]
+
+
+def _grown(base, local_scale, lag, near, variogram, reference):
+    """``base`` (..., T) at distances ``lag`` beyond ``near`` moved,
+    geometrically, from itself at ``near`` to ``reference * local_scale *
+    v(lag) / v(near)`` at twice ``near`` and beyond, v the square root of
+    the semivariogram ``variogram`` (``base`` itself when ``reference`` is
+    None). The lag is the distance to the data, not scaled by the hole's
+    size: the terrain varies over it alike in a small hole and a large one."""
+    beyond = None if reference is None else _beyond_near(base, lag, near)
+    if beyond is None:
+        return base
+    base, d, far, ramp = beyond
+    local = np.broadcast_to(np.asarray(local_scale, dtype=np.float64), d.shape)
+    growth = _variogram_at(variogram, d[far]) / _variogram_at(variogram, near)
+    target = reference * local[far][:, None] * growth
+    grown = base.copy()
+    grown[far] = base[far] ** (1.0 - ramp) * target**ramp
+    return grown
+
+
+def _held_out_growth(variogram, residuals, distance):
+    """The variogram's std to the power with which the held-out far rows'
+    RMS ``residuals`` (n, T) grow with it over their ``distance`` bins
+    (weighted least squares of the logs), within [0, 1]: a fill from every
+    side of a hole does better than the nearest point's value the
+    variogram measures, and by how much depends on the terrain."""
+    lags, std = variogram
+    bins = _distance_bins(distance, 0.0)
+    if len(bins) < 2:
+        return variogram
+    counts = np.array([rows.size for rows in bins], dtype=np.float64)
+    log_v = np.log(_variogram_at(variogram, [distance[rows].mean() for rows in bins]))
+    log_rms = 0.5 * np.log(
+        np.maximum([np.mean(residuals[rows] ** 2, axis=0) for rows in bins], 1e-300)
+    )
+    power = np.ones(std.shape[1])
+    for t in range(std.shape[1]):
+        x = log_v[:, t] - np.average(log_v[:, t], weights=counts)
+        if np.sum(counts * x**2) > 0:
+            y = log_rms[:, t] - np.average(log_rms[:, t], weights=counts)
+            power[t] = np.sum(counts * x * y) / np.sum(counts * x**2)
+    return lags, std ** np.clip(power, 0.0, 1.0)
+
+
+def _variogram_at(variogram, distance):
+    """The variogram's std at ``distance`` (...), (..., T): linear between
+    its lags, constant beyond them."""
+    lags, std = variogram
+    d = np.asarray(distance, dtype=np.float64)
+    values = np.stack([np.interp(d, lags, std[:, t]) for t in range(std.shape[1])], -1)
+    return np.maximum(values, np.finfo(np.float64).tiny)
+
+
+def variogram_rows(n_samples, seed):
+    """The rows :func:`terrain_variogram` is estimated on: a seeded random
+    ``VARIOGRAM_ROWS`` of ``n_samples`` (all of them when fewer), sorted."""
+    if n_samples <= VARIOGRAM_ROWS:
+        return np.arange(n_samples)
+    rng = np.random.RandomState(seed)
+    return np.sort(rng.choice(n_samples, VARIOGRAM_ROWS, replace=False))
+
+
+def terrain_variogram(X, Y, sample_weight):
+    """The square root of the empirical semivariogram of targets Y (n, T)
+    over positions X (n, 2), rows of positive weight: ``(lags, std)``, the
+    mean lag of each of ``VARIOGRAM_BINS`` log-spaced bins of at least
+    ``MIN_VARIOGRAM_PAIRS`` pairs (n_lags,) and ``sqrt(mean((z_i - z_j)**2)
+    / 2)`` there (n_lags, T), non-decreasing over the lags (an interpolant's
+    error does not fall with the distance to the data); None with fewer than
+    two such bins."""
+    kept = np.asarray(sample_weight) > 0
+    X, Y = np.asarray(X, np.float64)[kept], np.asarray(Y, np.float64)[kept]
+    if len(X) < 3:
+        return None
+    lag = pdist(X)
+    positive = lag > 0
+    if np.count_nonzero(positive) < 2 * MIN_VARIOGRAM_PAIRS:
+        return None
+    lag = lag[positive]
+    edges = np.geomspace(lag.min(), lag.max() * (1 + 1e-12), VARIOGRAM_BINS + 1)
+    bins = np.digitize(lag, edges) - 1
+    counts = np.bincount(bins, minlength=VARIOGRAM_BINS)
+    filled = np.flatnonzero(counts >= MIN_VARIOGRAM_PAIRS)
+    if filled.size < 2:
+        return None
+    lags = (np.bincount(bins, lag, VARIOGRAM_BINS) / np.maximum(counts, 1))[filled]
+    std = np.empty((filled.size, Y.shape[1]))
+    for t in range(Y.shape[1]):
+        half_squares = 0.5 * pdist(Y[:, t : t + 1], "sqeuclidean")[positive]
+        semivariance = np.bincount(bins, half_squares, VARIOGRAM_BINS)[filled]
+        std[:, t] = np.sqrt(semivariance / counts[filled])
+    return lags, np.maximum.accumulate(std, axis=0)
 
 
 def _block_quantiles(scores, far, block):

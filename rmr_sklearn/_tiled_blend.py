@@ -148,6 +148,9 @@ class BlendsTiles(PredictsRows):
     def _set_uncertainty_calibration(self, calibration):
         self._calibration = calibration
 
+    def _fills_holes(self):
+        return self._hole_fill() is not None
+
     def _held_out_predictions(self, data, plan, rows):
         """Each held-out set's tiled model at its rows, as :meth:`predict`
         blends the tiles' models: every model (a tile's, or the coarse one

@@ -30,6 +30,10 @@ three hooks (besides those of ``PredictsRows``):
 ``_set_uncertainty_calibration(calibration)``
     Keep it.
 
+and may define ``_fills_holes()``: True when the fitted model predicts its
+holes by a fill of the surface around them (default False), whose error
+away from the data then grows with the targets' variogram.
+
 The distance to the training points is measured here, from the
 ``_training_domain()`` coverage raster; the posterior std from
 ``_row_predictors(True)`` and ``_grid_values(xs, ys, True)``.
@@ -43,6 +47,8 @@ from rmr_sklearn._calibration import (
     calibration_plan,
     fit_calibration,
     near_distance,
+    terrain_variogram,
+    variogram_rows,
 )
 from rmr_sklearn._coverage_fields import (
     coarse_axis,
@@ -96,6 +102,9 @@ class CalibratesPredictions:
 
     def _set_uncertainty_calibration(self, calibration):
         self._held_out_predictions(None, None, None)
+
+    def _fills_holes(self):
+        return False
 
     def calibrate(self, X, y, sample_weight=None):
         """Calibrate the predictive std and the intervals out of sample.
@@ -156,7 +165,7 @@ class CalibratesPredictions:
             data, plan, [X for X, _, _ in rows]
         )
         coverage = self._training_domain().coverage
-        near, hole_near = 0.0, None
+        near, hole_near, lags = 0.0, None, None
         if coverage is None:
             distances = [np.zeros(len(X)) for X, _, _ in rows]
         else:
@@ -171,7 +180,7 @@ class CalibratesPredictions:
                 ]
 
             # "Near" from the gaps' distances; beyond it, hole-scaled.
-            distances = held_out_distances(None)
+            lags = distances = held_out_distances(None)
             near = near_distance(
                 np.concatenate(
                     [d for d, gap in zip(distances, plan.gaps, strict=True) if gap]
@@ -186,7 +195,11 @@ class CalibratesPredictions:
         gap = np.concatenate(
             [np.full(len(d), gap) for d, gap in zip(distances, plan.gaps, strict=True)]
         )
-        field, local_scale, blocks = None, None, None
+        field, local_scale, blocks, variogram = None, None, None, None
+        if coverage is not None and self._fills_holes():
+            variogram = terrain_variogram(
+                *data.rows(variogram_rows(data.n_samples, _seed_of(self)))
+            )
         if coverage is not None:
             box = self._training_domain().box
             blocks = block_of(box, np.concatenate([X for X, _, _ in rows]))[scored]
@@ -205,6 +218,8 @@ class CalibratesPredictions:
             field=field,
             block=blocks,
             hole_near=hole_near,
+            variogram=variogram,
+            lag=None if lags is None else np.concatenate(lags)[scored],
         )
         self._set_uncertainty_calibration(calibration)
         return self
@@ -348,7 +363,8 @@ class CalibratesPredictions:
             posterior = None if posterior_std is None else posterior_std(X)
             distance = row_distance(raster, X, calibration.hole_near)
             scale = calibration.local_scale(X)
-            std = calibration.std(posterior, distance, scale)
+            lag = row_distance(raster, X) if calibration.grows_by_lag else None
+            std = calibration.std(posterior, distance, scale, lag)
             return std.astype(X.dtype, copy=False)
 
         return [predict_mean, predict_std]
@@ -400,7 +416,10 @@ class CalibratesPredictions:
             variance = grid_interpolation(np.swapaxes(coarse**2, 0, 1), xc, yc, xs, ys)
             posterior = np.sqrt(np.maximum(variance, 0.0))
         scale = calibration.grid_local_scale(xs, ys)
-        std = calibration.std(posterior, distance, scale)
+        lag = None
+        if calibration.grows_by_lag:
+            lag = grid_distance(self._training_domain().coverage, xs, ys)
+        std = calibration.std(posterior, distance, scale, lag)
         return grid, np.moveaxis(std, -1, 0).astype(grid.dtype, copy=False)
 
 

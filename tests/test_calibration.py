@@ -11,6 +11,7 @@ from rmr_sklearn._calibration import (
     calibration_plan,
     fit_calibration,
     near_distance,
+    terrain_variogram,
 )
 from rmr_sklearn._coverage_fields import (
     LOCAL_EXPONENT,
@@ -272,4 +273,48 @@ def test_hole_scaled_distance_is_farther_in_a_larger_hole():
     np.testing.assert_allclose(
         grid_distance(coverage, xs, ys, near).ravel(),
         row_distance(coverage, grid_points_, near),
+    )
+
+
+def test_variogram_of_planes_is_half_the_lag_times_the_slope():
+    # z = a x over isotropic lags h: (a h cos θ)² / 2 averages a² h² / 4.
+    rng = np.random.RandomState(0)
+    X = rng.uniform(0, 100, size=(1500, 2))
+    Y = np.column_stack([X[:, 0], 3.0 * X[:, 1]])
+    weight = np.ones(len(X))
+    lags, std = terrain_variogram(X, Y, weight)
+    middle = (lags > 5) & (lags < 50)
+    np.testing.assert_allclose(std[middle, 0], lags[middle] / 2, rtol=0.1)
+    np.testing.assert_allclose(std[middle, 1], 3.0 * std[middle, 0], rtol=0.1)
+    assert np.all(np.diff(std, axis=0) >= 0)
+    # Rows of zero weight are not the terrain's.
+    Y_spoiled = Y.copy()
+    Y_spoiled[:100] = 1e6
+    weight[:100] = 0.0
+    _, spoiled = terrain_variogram(X, Y_spoiled, weight)
+    assert spoiled.max() < 1e3
+    assert terrain_variogram(X[:2], Y[:2], weight[:2]) is None
+
+
+def test_far_std_follows_the_variogram_beyond_the_blocks():
+    # Held-out errors growing as the distance, up to 50; the terrain varies
+    # no more beyond 60: the std there levels off as the variogram does,
+    # where a power law of the held-out table alone would go on growing.
+    rng = np.random.RandomState(0)
+    distance = rng.uniform(0.0, 50.0, 6000)
+    residuals = rng.normal(size=(6000, 1)) * np.maximum(distance, 1.0)[:, None]
+    variogram = (np.array([1.0, 10.0, 60.0, 100.0]), np.array([[0.5], [5], [30], [30]]))
+    ones = np.ones((6000, 1))
+    grown = fit_calibration(residuals, ones, distance, 5.0, variogram=variogram)
+    plain = fit_calibration(residuals, ones, distance, 5.0)
+    far = np.array([45.0, 200.0])
+    grown_std = grown.std(np.ones((2, 1)), far)[:, 0]
+    plain_std = plain.std(np.ones((2, 1)), far)[:, 0]
+    assert grown_std[1] / grown_std[0] == pytest.approx(30.0 / 22.5, rel=0.15)
+    assert plain_std[1] / plain_std[0] > 3.0
+    # The lag, not the hole-scaled distance, is what the terrain varies over.
+    np.testing.assert_allclose(
+        grown.std(np.ones((1, 1)), [300.0], lag=[45.0]),
+        grown.std(np.ones((1, 1)), [45.0]),
+        rtol=0.05,
     )

@@ -178,10 +178,25 @@ def test_tiled_calibrated_std_sees_the_hole(holed, tiled_calibrated):
     _, posterior_std = uncalibrated.predict(X_hole, return_std=True)
     rmse = np.sqrt(np.mean((y_hole - pred) ** 2))
     assert 0.5 <= np.mean(std) / rmse <= 2.0
-    assert np.mean(std) > 2 * np.mean(posterior_std)
+    # The hole stands out of the std map more than out of the posterior's
+    # (whose std there is 1.14 times its std at the training rows).
+    _, std_at_data = tiled_calibrated.predict(X, return_std=True)
+    _, posterior_at_data = uncalibrated.predict(X, return_std=True)
+    contrast = np.mean(std) / np.mean(std_at_data)
+    assert contrast > 1.3 * np.mean(posterior_std) / np.mean(posterior_at_data)
     lower, upper = tiled_calibrated.predict_interval(X_hole, coverage=0.9)
     assert np.all(lower <= pred) and np.all(pred <= upper)
     assert np.mean((y_hole >= lower) & (y_hole <= upper)) >= 0.8
+
+
+def test_only_a_model_that_fills_its_holes_grows_with_the_variogram(
+    holed, tiled_calibrated, calibrated
+):
+    X, y, _, _ = holed
+    assert tiled_calibrated._uncertainty_calibration().variogram_std is not None
+    assert calibrated._uncertainty_calibration().variogram_std is None
+    unfilled = tiled_small(hole_fill=None).fit(X, y).calibrate(X, y)
+    assert unfilled._uncertainty_calibration().variogram_std is None
 
 
 def test_tiled_grid_std_is_the_rows_std(tiled_calibrated):

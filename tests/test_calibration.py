@@ -6,12 +6,14 @@ import pytest
 from rmr_sklearn._calibration import (
     GAP_SHARE,
     N_BLOCK_FOLDS,
+    VARIOGRAM_ROWS,
     UncertaintyCalibration,
     block_of,
     calibration_plan,
     fit_calibration,
     near_distance,
     terrain_variogram,
+    variogram_rows,
 )
 from rmr_sklearn._coverage_fields import (
     LOCAL_EXPONENT,
@@ -294,6 +296,11 @@ def test_variogram_of_planes_is_half_the_lag_times_the_slope():
     _, spoiled = terrain_variogram(X, Y_spoiled, weight)
     assert spoiled.max() < 1e3
     assert terrain_variogram(X[:2], Y[:2], weight[:2]) is None
+    # Its rows: all of few, else the same seeded share, numpy or dask alike.
+    np.testing.assert_array_equal(variogram_rows(1500, 0), np.arange(1500))
+    rows = variogram_rows(10_000, 3)
+    assert rows.size == VARIOGRAM_ROWS == np.unique(rows).size
+    np.testing.assert_array_equal(rows, variogram_rows(10_000, 3))
 
 
 def test_far_std_follows_the_variogram_beyond_the_blocks():

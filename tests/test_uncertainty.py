@@ -199,6 +199,22 @@ def test_only_a_model_that_fills_its_holes_grows_with_the_variogram(
     assert unfilled._uncertainty_calibration().variogram_std is None
 
 
+def test_tiled_dask_calibration_is_the_numpy_one(holed, tiled_calibrated):
+    da = pytest.importorskip("dask.array")
+    X, y, X_hole, _ = holed
+    model = tiled_small().fit(X, y)
+    model.calibrate(da.from_array(X, chunks=700), da.from_array(y, chunks=700))
+    np.testing.assert_allclose(
+        model._uncertainty_calibration().variogram_std,
+        tiled_calibrated._uncertainty_calibration().variogram_std,
+    )
+    np.testing.assert_allclose(
+        model.predict(X_hole, return_std=True)[1],
+        tiled_calibrated.predict(X_hole, return_std=True)[1],
+        rtol=1e-6,
+    )
+
+
 def test_tiled_grid_std_is_the_rows_std(tiled_calibrated):
     xs, ys = np.linspace(0, 1000, 30), np.linspace(0, 1000, 20)
     _, grid_std = tiled_calibrated.predict_grid(xs, ys, return_std=True)

@@ -43,6 +43,8 @@ __all__ = [
     "held_out_predictions",
     "held_out_references",
     "near_distance",
+    "remainder_groups",
+    "sums_match",
     "terrain_variogram",
     "variogram_rows",
 ]
@@ -203,6 +205,34 @@ def held_out_references(solver, stats, intercept, n_components, plan):
     if stats is not None:
         return stats.y_offset, stats.s_offset
     return np.atleast_1d(np.asarray(intercept, np.float64)), np.zeros(n_components)
+
+
+def remainder_groups(plan):
+    """The groups of ``plan`` that no held-out set leaves out: their rows
+    enter only the totals, so a model's own statistics of all the rows,
+    less the other groups', are their sum (see :func:`sums_match`)."""
+    left_out = {group for groups, _ in plan.held_out for group in groups}
+    return [group for group in range(plan.n_groups) if group not in left_out]
+
+
+def sums_match(stats, Y, sample_weight):
+    """Whether the rows of targets ``Y`` (n, T) and weights sum to the
+    count, weights and (squared) targets that ``stats`` summed: the rows a
+    model was fitted on, as far as can be told without mapping them."""
+    weight = np.asarray(sample_weight, dtype=np.float64)
+    centred = np.asarray(Y, dtype=np.float64) - stats.y_offset
+    totals = (
+        float(weight.sum()),
+        weight @ centred,
+        weight @ centred**2,
+    )
+    scale = max(abs(stats.sum_w), np.finfo(np.float64).tiny)
+    return (
+        len(weight) == stats.n_samples
+        and abs(totals[0] - stats.sum_w) <= 1e-9 * scale
+        and np.allclose(totals[1], stats.sum_y, rtol=1e-9, atol=1e-9 * scale)
+        and np.allclose(totals[2], stats.yy, rtol=1e-9, atol=0.0)
+    )
 
 
 def held_out_predictions(feature_map, group_stats, plan, rows, model, with_posterior):

@@ -4,6 +4,7 @@ import warnings
 from dataclasses import replace
 from numbers import Integral, Real
 
+import numpy as np
 from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin, clone
 from sklearn.utils import check_random_state
 from sklearn.utils.validation import check_is_fitted
@@ -15,7 +16,12 @@ from rmr_sklearn._base import (
     default_mapping_parameters,
     engine_parameters,
 )
-from rmr_sklearn._calibration import held_out_predictions, held_out_references
+from rmr_sklearn._calibration import (
+    held_out_predictions,
+    held_out_references,
+    remainder_groups,
+    sums_match,
+)
 from rmr_sklearn._choosing.penalty import penalty_for, penalty_weights_of
 from rmr_sklearn._compat import Hidden, Interval, StrOptions, fit_context
 from rmr_sklearn._mapping import (
@@ -486,9 +492,7 @@ class RMRegressor(
         references = held_out_references(
             model.solver, model.stats, model.intercept, model.coef.shape[0], plan
         )
-        group_stats = self._stats(
-            model.mapping, data, *references, plan.labels, n_groups=plan.n_groups
-        )
+        group_stats = self._held_out_group_stats(data, plan, references)
         return held_out_predictions(
             feature_map_of(model.mapping),
             group_stats,
@@ -502,6 +506,38 @@ class RMRegressor(
             },
             with_posterior=model.stats is not None,
         )
+
+    def _held_out_group_stats(self, data, plan, references):
+        """The statistics of each group of ``plan``, one labelled pass. For
+        numpy rows that sum as the kept statistics do (the rows fitted on),
+        the groups that no held-out set leaves out are not mapped: their sum
+        is the kept statistics less the other groups' (on the 2-D plan the
+        blocks never held out, 40% to 55% of the rows of bench_uncertainty's
+        data sets)."""
+        model = self._fitted
+        rest = remainder_groups(plan)
+        if (
+            data.is_dask
+            or model.stats is None
+            or not rest
+            or not sums_match(model.stats, data.Y, data.sample_weight)
+        ):
+            return self._stats(
+                model.mapping, data, *references, plan.labels, n_groups=plan.n_groups
+            )
+        mapped = ~np.isin(plan.labels, rest)
+        group_stats = self._stats(
+            model.mapping,
+            data.subset(mapped),
+            *references,
+            plan.labels[mapped],
+            n_groups=plan.n_groups,
+        )
+        remainder = model.stats.copy()
+        for part in group_stats:
+            remainder = remainder - part
+        group_stats[rest[0]] = remainder
+        return group_stats
 
     # -- fitting ------------------------------------------------------------
 

@@ -12,6 +12,8 @@ from rmr_sklearn._calibration import (
     calibration_plan,
     fit_calibration,
     near_distance,
+    remainder_groups,
+    sums_match,
     terrain_variogram,
     variogram_rows,
 )
@@ -325,3 +327,34 @@ def test_far_std_follows_the_variogram_beyond_the_blocks():
         grown.std(np.ones((1, 1)), [45.0]),
         rtol=0.05,
     )
+
+
+def test_remainder_groups_and_the_rows_a_model_summed():
+    from rmr_sklearn._stats import accumulate_stats
+
+    X = grid_points(40)
+    plan = calibration_plan(X, len(X), 2, seed=0)
+    # The blocks never held out; random folds are each held out once.
+    assert remainder_groups(plan) == [N_BLOCK_FOLDS]
+    assert remainder_groups(calibration_plan(X, len(X), 3, seed=0)) == []
+    rng = np.random.RandomState(0)
+    Y = rng.normal(size=(len(X), 2)) + 100.0
+    weight = rng.uniform(0.5, 2.0, len(X))
+
+    def features(rows):
+        return np.cos(rows @ np.ones((2, 3)))
+
+    stats = accumulate_stats(
+        X,
+        Y,
+        features,
+        y_offset=Y.mean(axis=0),
+        s_offset=np.zeros(3),
+        sample_weight=weight,
+    )
+    assert sums_match(stats, Y[::-1], weight[::-1])
+    assert not sums_match(stats, Y[1:], weight[1:])
+    assert not sums_match(stats, Y, weight * 1.01)
+    other = Y.copy()
+    other[0, 1] += 1.0
+    assert not sums_match(stats, other, weight)

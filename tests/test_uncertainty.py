@@ -131,6 +131,28 @@ def test_dask_gives_the_numpy_results(holed, calibrated):
     )
 
 
+def test_blocks_never_held_out_come_from_the_kept_statistics(
+    holed, calibrated, monkeypatch
+):
+    # Their rows are not mapped again (the kept statistics less the other
+    # groups'): the same calibration as a full labelled pass.
+    import rmr_sklearn._regressor as regressor_module
+
+    X, y, X_hole, _ = holed
+    monkeypatch.setattr(regressor_module, "sums_match", lambda *args: False)
+    full_pass = small().fit(X, y).calibrate(X, y)
+    np.testing.assert_allclose(
+        full_pass.predict(X_hole, return_std=True)[1],
+        calibrated.predict(X_hole, return_std=True)[1],
+        rtol=1e-9,
+    )
+    np.testing.assert_allclose(
+        full_pass.predict_interval(X_hole)[0],
+        calibrated.predict_interval(X_hole)[0],
+        rtol=1e-9,
+    )
+
+
 def test_other_inputs_and_solvers():
     rng = np.random.RandomState(0)
     X = rng.uniform(-2, 2, size=(800, 3))

@@ -118,6 +118,10 @@ class CalibratesPredictions:
         of the distance to the training points (non-decreasing near the data
         and, apart, away from it); it then multiplies the posterior variance
         in :meth:`predict` (``return_std=True``) and :meth:`predict_grid`.
+        A model that fills its holes (``TiledRMR``'s ``hole_fill``) has its
+        std away from the data grow instead with the training targets'
+        variogram, fitted to the held-out blocks, so that it goes on growing
+        in holes larger than they are.
         The residuals over that std give the split-conformal quantiles of
         :meth:`predict_interval`. It costs about one fit.
 

@@ -259,7 +259,9 @@ def test_grid_mask_distance(fitted, tmp_path, capsys):
 def test_grid_calibrated_std_and_interval_bounds(fitted, tmp_path, capsys):
     points, models = fitted
     model = tmp_path / "calibrated.skops"
-    assert main(["fit", str(points), "-o", str(model), *FAST, "--calibrate"]) == 0
+    status, out, _ = _run(capsys, "fit", points, "-o", model, *FAST, "--calibrate")
+    # It keeps the statistics, and says so (it once said "compact").
+    assert status == 0 and "with its statistics" in out and "compact" not in out
     argv = ["grid", model, "--spacing", 50, "-o", tmp_path / "g.npy"]
     status, out, _ = _run(capsys, *argv, "--std", "--interval", 0.9)
     assert status == 0 and "g_lower.npy" in out and "g_upper.npy" in out

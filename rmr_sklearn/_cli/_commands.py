@@ -73,11 +73,12 @@ def _fit(args):
     if args.quiet:
         return
     dropped = f" ({points.n_dropped} with NaN dropped)" if points.n_dropped else ""
-    kept = (
-        "with its statistics (for --std)"
-        if args.keep_stats
-        else "compact (--keep-stats keeps the statistics that --std needs)"
-    )
+    if args.calibrate:
+        kept = "with its statistics (the calibrated std multiplies the posterior's)"
+    elif args.keep_stats:
+        kept = "with its statistics (for --std)"
+    else:
+        kept = "compact (--keep-stats keeps the statistics that --std needs)"
     rows = [
         ("points", f"{len(points.z)} from {points.path}{dropped}"),
         ("crs", short_crs(points.crs) or "unknown (none in the point file)"),

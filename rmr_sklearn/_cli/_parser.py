@@ -348,7 +348,8 @@ def _fit_options(fit):
         action="store_true",
         help="calibrate the standard deviation and the intervals out of sample "
         "(spatial blocks and gaps held out; costs about a fit), for grid --std "
-        "and --interval",
+        "and --interval; keeps the statistics, as --keep-stats does (the "
+        "calibrated std multiplies the posterior's)",
     )
     _quiet(fit, "progress and no summary")
 

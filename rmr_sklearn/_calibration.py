@@ -722,8 +722,9 @@ def terrain_variogram(X, Y, sample_weight):
     mean lag of each of ``VARIOGRAM_BINS`` log-spaced bins of at least
     ``MIN_VARIOGRAM_PAIRS`` pairs (n_lags,) and ``sqrt(mean((z_i - z_j)**2)
     / 2)`` there (n_lags, T), non-decreasing over the lags (an interpolant's
-    error does not fall with the distance to the data); None with fewer than
-    two such bins."""
+    error does not fall with the distance to the data) and at least a
+    thousandth of its largest value; None with fewer than two such bins or
+    a constant target."""
     kept = np.asarray(sample_weight) > 0
     X, Y = np.asarray(X, np.float64)[kept], np.asarray(Y, np.float64)[kept]
     if len(X) < 3:
@@ -745,7 +746,14 @@ def terrain_variogram(X, Y, sample_weight):
         half_squares = 0.5 * pdist(Y[:, t : t + 1], "sqeuclidean")[positive]
         semivariance = np.bincount(bins, half_squares, VARIOGRAM_BINS)[filled]
         std[:, t] = np.sqrt(semivariance / counts[filled])
-    return lags, np.maximum.accumulate(std, axis=0)
+    std = np.maximum.accumulate(std, axis=0)
+    # At least a thousandth of its largest value: targets equal over the
+    # shortest lags (quantised elevations, flat ground) must not make the
+    # growth from there unbounded; constant targets have no growth.
+    largest = std[-1]
+    if not np.all(largest > 0):
+        return None
+    return lags, np.maximum(std, 1e-3 * largest)
 
 
 def _block_quantiles(scores, far, block):

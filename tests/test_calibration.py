@@ -298,6 +298,12 @@ def test_variogram_of_planes_is_half_the_lag_times_the_slope():
     _, spoiled = terrain_variogram(X, Y_spoiled, weight)
     assert spoiled.max() < 1e3
     assert terrain_variogram(X[:2], Y[:2], weight[:2]) is None
+    # Equal targets over the shortest lags (quantised, flat ground) bound the
+    # growth from there; constant targets have none.
+    terraced = np.floor(X[:, :1] / 20.0)
+    _, steps = terrain_variogram(X, terraced, np.ones(len(X)))
+    assert steps[0, 0] >= 1e-3 * steps[-1, 0] > 0
+    assert terrain_variogram(X, np.ones((len(X), 1)), np.ones(len(X))) is None
     # Its rows: all of few, else the same seeded share, numpy or dask alike.
     np.testing.assert_array_equal(variogram_rows(1500, 0), np.arange(1500))
     rows = variogram_rows(10_000, 3)

@@ -357,6 +357,11 @@ class UncertaintyCalibration:
         ``std_reference * local scale`` times its growth from ``near`` (see
         :func:`_grown`), in place of ``std_power``; ``std_reference`` is
         then the far rows' RMS residual over that (local scale * growth).
+    reference_fill : HoleFill or None
+        For a model that predicts its holes with its own features, the hole
+        fill of its training rows: away from the data a prediction's
+        departure from it (see :meth:`departure`) is added to the std in
+        quadrature; None, none.
     """
 
     knots: np.ndarray
@@ -376,6 +381,7 @@ class UncertaintyCalibration:
     std_reference: np.ndarray | None = None
     variogram_lags: np.ndarray | None = None
     variogram_std: np.ndarray | None = None
+    reference_fill: object = None
 
     def local_scale(self, X):
         """The local scale of the residuals at rows X (n, 2), (n,)."""
@@ -401,11 +407,27 @@ class UncertaintyCalibration:
         """The variance ratio at ``distance`` (any shape), (..., T)."""
         return _ratio(self.knots, self.ratios, self.power, distance)
 
-    def std(self, posterior_std, distance, local_scale=None, lag=None):
+    def departure(self, X, mean):
+        """How far predictions ``mean`` (n, T) at rows X depart from the
+        reference fill, where it takes over (zeros without one), (n, T)."""
+        if self.reference_fill is None:
+            return np.zeros_like(mean)
+        return mean - self.reference_fill.blended(X, mean)
+
+    def grid_departure(self, xs, ys, grid):
+        """:meth:`departure` of the grid of predictions ``grid`` (T, n_y,
+        n_x), as (n_y, n_x, T)."""
+        if self.reference_fill is None:
+            return np.zeros(np.moveaxis(grid, 0, -1).shape)
+        departed = grid - self.reference_fill.blended_grid(xs, ys, grid)
+        return np.moveaxis(departed, 0, -1)
+
+    def std(self, posterior_std, distance, local_scale=None, lag=None, departure=None):
         """The calibrated std from the posterior std (..., T), or None when
-        it is not a feature, the distance (...), the local scale (...) and,
-        for a model that fills its holes, the distance to the data unscaled
-        by the hole's size (``lag``, default ``distance``)."""
+        it is not a feature, the distance (...), the local scale (...), for
+        a model that fills its holes the distance to the data unscaled by
+        the hole's size (``lag``, default ``distance``), and for one with a
+        reference fill the predictions' :meth:`departure` (..., T)."""
         scale = np.sqrt(self.ratio(distance))
         base = np.ones_like(scale) if posterior_std is None else posterior_std
         local = np.ones(scale.shape[:-1]) if local_scale is None else local_scale
@@ -423,7 +445,9 @@ class UncertaintyCalibration:
             grown = _powered(
                 base, distance, self.near, self.std_power, self.std_reference
             )
-        return grown * scale
+        if departure is None:
+            return grown * scale
+        return np.hypot(grown * scale, departure)
 
     def quantile(self, coverage):
         """The conformal quantile of each class at ``coverage``, (2, T): the
@@ -475,6 +499,8 @@ def fit_calibration(
     hole_near=None,
     variogram=None,
     lag=None,
+    departure=None,
+    reference_fill=None,
 ):
     """The :class:`UncertaintyCalibration` of held-out residuals.
 
@@ -515,6 +541,13 @@ def fit_calibration(
         With ``variogram``, each row's distance to its model's training
         points unscaled by the hole's size (the variogram's lag); None is
         ``distance``.
+    departure : ndarray of shape (n, T), default=None
+        Each held-out prediction's departure from its set's hole fill (see
+        :meth:`UncertaintyCalibration.departure`), for a model that predicts
+        its holes with its own features: the table is fitted on what it
+        leaves of the squared residual, and the std adds it in quadrature.
+    reference_fill : HoleFill, default=None
+        The fill of all the training rows, kept for new points' departures.
 
     Returns
     -------
@@ -527,18 +560,23 @@ def fit_calibration(
     kept = np.ones(len(distance), dtype=bool)
     if gap is not None:
         kept = np.asarray(gap) | (distance > near)
-    residuals, distance, lag, local_scale = (
+    departure = np.zeros_like(residuals) if departure is None else departure
+    residuals, distance, lag, local_scale, departure = (
         residuals[kept],
         distance[kept],
         lag[kept],
         local_scale[kept],
+        np.asarray(departure, dtype=np.float64)[kept],
     )
+    # What the departure from the fill leaves of each squared residual: a
+    # model's features that go astray in a hole do so by about that much.
+    remaining = np.sqrt(np.maximum(residuals**2 - departure**2, 0.0))
     block = None if block is None else np.asarray(block)[kept]
     base = np.ones_like(residuals) if posterior_std is None else posterior_std[kept]
     base = np.maximum(base * local_scale[:, None], 1e-300)
     far_rows = distance > near
     if variogram is None:
-        std_power, std_reference = _std_power(residuals, base, far_rows, block)
+        std_power, std_reference = _std_power(remaining, base, far_rows, block)
         base = _powered(base, distance, near, std_power, std_reference)
     else:
         std_power, std_reference = None, None
@@ -553,7 +591,7 @@ def fit_calibration(
             )
             std_reference = np.sqrt(np.mean((scaled / growth) ** 2, axis=0))
         base = _grown(base, local_scale, lag, near, variogram, std_reference)
-    z2 = (residuals / base) ** 2
+    z2 = (remaining / base) ** 2
     bins = _distance_bins(distance, near)
     knots = np.array([distance[rows].mean() for rows in bins])
     counts = np.array([rows.size for rows in bins], dtype=np.float64)
@@ -565,8 +603,8 @@ def fit_calibration(
         ratios = _non_decreasing_by_class(ratios, counts, far)
     ratios = np.maximum(ratios, np.finfo(np.float64).tiny)
     power = np.array([_tail_power(knots, ratios[:, t]) for t in range(z2.shape[1])])
-    scores = np.abs(residuals) / (
-        base * np.sqrt(_ratio(knots, ratios, power, distance))
+    scores = np.abs(residuals) / np.hypot(
+        base * np.sqrt(_ratio(knots, ratios, power, distance)), departure
     )
     classes = [distance <= near, distance > near]
     if classes[1].sum() < 20 or classes[0].sum() < 20:
@@ -589,6 +627,7 @@ def fit_calibration(
         std_power,
         std_reference,
         *((None, None) if variogram is None else variogram),
+        reference_fill,
     )
 
 

@@ -17,6 +17,8 @@ Plain functions on arrays and a :class:`~rmr_sklearn._domain.Coverage`; they
 know nothing of estimators.
 """
 
+import functools
+import operator
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,8 +41,11 @@ __all__ = [
     "biharmonic_fill",
     "cell_sums",
     "chunk_cell_sums",
+    "chunk_group_cell_sums",
     "data_spacing",
     "fill_holes",
+    "held_out_hole_fills",
+    "summed_groups",
 ]
 
 # The fill takes over from the model between these many point spacings (see
@@ -201,6 +206,33 @@ def chunk_cell_sums(coverage, X, Y, sample_weight, start):
     """The :class:`CellSums` of one validated dask chunk (``start``, its
     first row, unused: the sums do not depend on the rows' order)."""
     return cell_sums(X, Y, sample_weight, coverage)[0]
+
+
+def chunk_group_cell_sums(coverage, labels, n_groups, X, Y, sample_weight, start):
+    """The :class:`CellSums` of each group of one validated dask chunk, its
+    rows' groups ``labels[start : start + len(X)]``."""
+    rows = slice(start, start + len(X))
+    return cell_sums(X, Y, sample_weight, coverage, labels[rows], n_groups)
+
+
+def summed_groups(left, right):
+    """Two lists of each group's :class:`CellSums`, added group by group."""
+    return [a + b for a, b in zip(left, right, strict=True)]
+
+
+def held_out_hole_fills(groups, plan):
+    """Each held-out set's :class:`HoleFill` (None where it has no hole),
+    from the :class:`CellSums` of the groups it keeps; ``groups`` holds one
+    per group of ``plan`` (a :class:`~rmr_sklearn._calibration.CalibrationPlan`)."""
+    return [
+        fill_holes(
+            functools.reduce(
+                operator.add,
+                [sums for group, sums in enumerate(groups) if group not in left_out],
+            )
+        )
+        for left_out, _ in plan.held_out
+    ]
 
 
 def _columns(rows, weight, targets, moments, target_moments):

@@ -10,8 +10,6 @@ of the tiles without one), ``hole_fill_`` (a
 ``_domain`` when it fits, and has ``n_jobs`` and ``_engine_parameters()``.
 """
 
-import functools
-import operator
 import warnings
 
 import numpy as np
@@ -21,7 +19,7 @@ from rmr_sklearn._calibration import held_out_predictions, held_out_references
 from rmr_sklearn._choosing.penalty import penalty_weights_of
 from rmr_sklearn._domain import OutsideDomainWarning
 from rmr_sklearn._engine import sufficient_stats
-from rmr_sklearn._hole_fill import cell_sums, fill_holes
+from rmr_sklearn._hole_fill import cell_sums, held_out_hole_fills
 from rmr_sklearn._mapping import feature_map_of
 from rmr_sklearn._parallel import map_in_threads, single_threaded_blas, thread_count
 from rmr_sklearn._tile_rows import weighted_tile_rows
@@ -230,12 +228,12 @@ def held_out_fills(training, plan, rows, means, coverage):
     each set's hole fill, from the cell sums of the groups it keeps."""
     X, Y, weight = training
     groups = cell_sums(X, Y, weight, coverage, plan.labels, plan.n_groups)
-    filled = []
-    for (left_out, _), X_set, mean in zip(plan.held_out, rows, means, strict=True):
-        kept = [sums for g, sums in enumerate(groups) if g not in left_out]
-        fill = fill_holes(functools.reduce(operator.add, kept))
-        filled.append(mean if fill is None else fill.blended(X_set, mean))
-    return filled
+    return [
+        mean if fill is None else fill.blended(X_set, mean)
+        for fill, X_set, mean in zip(
+            held_out_hole_fills(groups, plan), rows, means, strict=True
+        )
+    ]
 
 
 def predict_tile(model, X, return_std):

@@ -32,12 +32,17 @@ three hooks (besides those of ``PredictsRows``):
 
 and may define ``_fills_holes()``: True when the fitted model predicts its
 holes by a fill of the surface around them (default False), whose error
-away from the data then grows with the targets' variogram.
+away from the data then grows with the targets' variogram. A model that
+does not is measured against such a fill of its training rows instead:
+away from the data, how far its predictions depart from it enters its std.
 
 The distance to the training points is measured here, from the
 ``_training_domain()`` coverage raster; the posterior std from
 ``_row_predictors(True)`` and ``_grid_values(xs, ys, True)``.
 """
+
+import functools
+import operator
 
 import numpy as np
 from sklearn.utils.validation import check_array, check_is_fitted
@@ -60,6 +65,13 @@ from rmr_sklearn._coverage_fields import (
     local_scale_field,
     residual_sums,
     row_distance,
+)
+from rmr_sklearn._hole_fill import (
+    cell_sums,
+    chunk_group_cell_sums,
+    fill_holes,
+    held_out_hole_fills,
+    summed_groups,
 )
 
 __all__ = ["CalibratesPredictions", "DelegatesCalibration"]
@@ -200,10 +212,20 @@ class CalibratesPredictions:
             [np.full(len(d), gap) for d, gap in zip(distances, plan.gaps, strict=True)]
         )
         field, local_scale, blocks, variogram = None, None, None, None
+        departures, reference_fill = None, None
         if coverage is not None and self._fills_holes():
             variogram = terrain_variogram(
                 *data.rows(variogram_rows(data.n_samples, _seed_of(self)))
             )
+        elif coverage is not None:
+            groups = self._group_cell_sums(data, plan, coverage)
+            departures = [
+                np.zeros_like(mean) if fill is None else mean - fill.blended(X, mean)
+                for fill, mean, (X, _, _) in zip(
+                    held_out_hole_fills(groups, plan), predictions, rows, strict=True
+                )
+            ]
+            reference_fill = fill_holes(functools.reduce(operator.add, groups))
         if coverage is not None:
             box = self._training_domain().box
             blocks = block_of(box, np.concatenate([X for X, _, _ in rows]))[scored]
@@ -224,9 +246,38 @@ class CalibratesPredictions:
             hole_near=hole_near,
             variogram=variogram,
             lag=None if lags is None else np.concatenate(lags)[scored],
+            departure=None
+            if departures is None
+            else np.concatenate(departures)[scored],
+            reference_fill=reference_fill,
         )
         self._set_uncertainty_calibration(calibration)
         return self
+
+    def _group_cell_sums(self, data, plan, coverage):
+        """The hole fill's cell sums of each group of ``plan`` (numpy rows,
+        or dask chunk by chunk on the workers)."""
+        if not data.is_dask:
+            return cell_sums(
+                data.X,
+                data.Y,
+                data.sample_weight,
+                coverage,
+                plan.labels,
+                plan.n_groups,
+            )
+        from rmr_sklearn._dask import dask_reduce
+
+        return dask_reduce(
+            data.X,
+            data.Y,
+            data.sample_weight,
+            self._chunk_validator(),
+            functools.partial(
+                chunk_group_cell_sums, coverage, plan.labels, plan.n_groups
+            ),
+            summed_groups,
+        )
 
     def _residual_scale_field(self, data, coverage):
         """The local scale of the fitted model's residuals on the training
@@ -368,7 +419,10 @@ class CalibratesPredictions:
             distance = row_distance(raster, X, calibration.hole_near)
             scale = calibration.local_scale(X)
             lag = row_distance(raster, X) if calibration.grows_by_lag else None
-            std = calibration.std(posterior, distance, scale, lag)
+            departure = None
+            if calibration.reference_fill is not None:
+                departure = calibration.departure(X, predict_mean(X))
+            std = calibration.std(posterior, distance, scale, lag, departure)
             return std.astype(X.dtype, copy=False)
 
         return [predict_mean, predict_std]
@@ -423,7 +477,10 @@ class CalibratesPredictions:
         lag = None
         if calibration.grows_by_lag:
             lag = grid_distance(self._training_domain().coverage, xs, ys)
-        std = calibration.std(posterior, distance, scale, lag)
+        departure = None
+        if calibration.reference_fill is not None:
+            departure = calibration.grid_departure(xs, ys, grid)
+        std = calibration.std(posterior, distance, scale, lag, departure)
         return grid, np.moveaxis(std, -1, 0).astype(grid.dtype, copy=False)
 
 

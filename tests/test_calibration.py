@@ -364,3 +364,33 @@ def test_remainder_groups_and_the_rows_a_model_summed():
     other = Y.copy()
     other[0, 1] += 1.0
     assert not sums_match(stats, other, weight)
+
+
+def test_departure_from_the_fill_enters_the_far_std():
+    # Far from the data the held-out errors are the predictions' departures
+    # from the fill (features gone astray), plus a little: the far std follows
+    # a new point's departure; near the data (no departure) it is as it was.
+    rng = np.random.RandomState(0)
+    n = 6000
+    distance = rng.uniform(0.0, 50.0, n)
+    far = distance > 5.0
+    departure = np.where(far, rng.normal(0.0, 10.0, n), 0.0)[:, None]
+    residuals = departure + rng.normal(size=(n, 1)) * np.where(far, 0.1, 1.0)[:, None]
+    ones = np.ones((n, 1))
+    with_departure = fit_calibration(
+        residuals, ones, distance, 5.0, departure=departure
+    )
+    without = fit_calibration(residuals, ones, distance, 5.0)
+    new = np.array([[30.0], [-5.0], [0.0]])
+    std = with_departure.std(np.ones((3, 1)), [40.0] * 3, departure=new)[:, 0]
+    np.testing.assert_allclose(std[:2], np.abs(new[:2, 0]), rtol=0.05)
+    assert std[2] < 1.0  # what the departure leaves: the 0.1 noise
+    # A std without the departure cannot tell these points apart.
+    plain = without.std(np.ones((3, 1)), [40.0] * 3)[:, 0]
+    assert np.ptp(plain) == 0
+    near = [[2.0]]
+    np.testing.assert_allclose(
+        with_departure.std(np.ones((1, 1)), [2.0], departure=np.zeros((1, 1))),
+        without.std(np.ones((1, 1)), near[0]),
+        rtol=1e-9,
+    )

@@ -38,6 +38,22 @@ def test_calibrated_std_sees_the_hole(holed, calibrated):
     assert np.all(narrow[1] - narrow[0] < upper - lower)
 
 
+def test_a_model_that_does_not_fill_is_measured_against_a_fill(holed, calibrated):
+    # In the hole the std holds the predictions' departure from a fill of the
+    # training rows: at least that, and no fill without a coverage raster.
+    _, _, X_hole, _ = holed
+    calibration = calibrated._uncertainty_calibration()
+    assert calibration.reference_fill is not None
+    pred, std = calibrated.predict(X_hole, return_std=True)
+    departure = calibration.departure(X_hole, pred[:, None])[:, 0]
+    assert np.all(std >= np.abs(departure) - 1e-9)
+    assert np.mean(np.abs(departure)) > 0
+    rng = np.random.RandomState(0)
+    X3 = rng.uniform(size=(600, 3))
+    model = small().fit(X3, X3.sum(axis=1)).calibrate(X3, X3.sum(axis=1))
+    assert model._uncertainty_calibration().reference_fill is None
+
+
 def test_predict_interval_needs_calibration_and_a_coverage(holed, calibrated):
     X, y, X_hole, _ = holed
     with pytest.raises(ValueError, match="calibrate"):

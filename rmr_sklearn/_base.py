@@ -46,6 +46,7 @@ from rmr_sklearn._domain import (
     merge_boxes,
 )
 from rmr_sklearn._engine import modeled_speedup, sufficient_stats
+from rmr_sklearn._hole_fill import cell_sums, chunk_cell_sums, summed_groups
 from rmr_sklearn._mapping import (
     BOUNDED_ACTIVATIONS,
     MAPPING_DEFAULTS,
@@ -432,6 +433,25 @@ class RMRBase:
             return data.y_mean, np.zeros(feature_map.n_components)
         x_mean = data.x_mean[None, :].astype(data.X.dtype)
         return data.y_mean, feature_map(x_mean)[0].astype(np.float64)
+
+    def _coverage_cell_sums(self, data, coverage, labels=None, n_groups=1):
+        """The hole fill's :class:`~rmr_sklearn._hole_fill.CellSums` of
+        ``data`` on ``coverage``'s raster, one per group of ``labels`` (one
+        when None): numpy rows, or dask chunk by chunk on the workers."""
+        if not data.is_dask:
+            return cell_sums(
+                data.X, data.Y, data.sample_weight, coverage, labels, n_groups
+            )
+        from rmr_sklearn._dask import dask_reduce
+
+        return dask_reduce(
+            data.X,
+            data.Y,
+            data.sample_weight,
+            self._chunk_validator(),
+            functools.partial(chunk_cell_sums, coverage, labels, n_groups),
+            summed_groups,
+        )
 
     def _stats(self, mapping, data, y_offset, s_offset, labels=None, n_groups=1):
         """The statistics of ``data`` under ``mapping``, from the backend its

@@ -41,7 +41,6 @@ __all__ = [
     "biharmonic_fill",
     "cell_sums",
     "chunk_cell_sums",
-    "chunk_group_cell_sums",
     "data_spacing",
     "fill_holes",
     "held_out_hole_fills",
@@ -202,17 +201,13 @@ def cell_sums(X, Y, sample_weight, coverage, labels=None, n_groups=1):
     return totals
 
 
-def chunk_cell_sums(coverage, X, Y, sample_weight, start):
-    """The :class:`CellSums` of one validated dask chunk (``start``, its
-    first row, unused: the sums do not depend on the rows' order)."""
-    return cell_sums(X, Y, sample_weight, coverage)[0]
-
-
-def chunk_group_cell_sums(coverage, labels, n_groups, X, Y, sample_weight, start):
-    """The :class:`CellSums` of each group of one validated dask chunk, its
-    rows' groups ``labels[start : start + len(X)]``."""
-    rows = slice(start, start + len(X))
-    return cell_sums(X, Y, sample_weight, coverage, labels[rows], n_groups)
+def chunk_cell_sums(coverage, labels, n_groups, X, Y, sample_weight, start):
+    """:func:`cell_sums` of one validated dask chunk whose first row is row
+    ``start``: of each group, its rows' groups ``labels[start : start +
+    len(X)]``, or of all its rows when ``labels`` is None."""
+    if labels is not None:
+        labels = labels[start : start + len(X)]
+    return cell_sums(X, Y, sample_weight, coverage, labels, n_groups)
 
 
 def summed_groups(left, right):

@@ -11,7 +11,6 @@ measurement, is in ``docs/tiles.rst`` and ``benchmarks/bench_tiles.py``.
 """
 
 import functools
-import operator
 import warnings
 from numbers import Integral, Real
 
@@ -29,7 +28,7 @@ from rmr_sklearn._compat import (
     validate_params,
 )
 from rmr_sklearn._domain import FAR_OUTSIDE, Domain, merge_boxes
-from rmr_sklearn._hole_fill import cell_sums, chunk_cell_sums, fill_holes
+from rmr_sklearn._hole_fill import fill_holes
 from rmr_sklearn._mapping import (
     MAPPING_DEFAULTS,
     block_sizes,
@@ -683,19 +682,7 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
             return
         if not first_batch and self._cell_sums is None:
             return
-        if data.is_dask:
-            from rmr_sklearn._dask import dask_reduce
-
-            sums = dask_reduce(
-                data.X,
-                data.Y,
-                data.sample_weight,
-                self._chunk_validator(),
-                functools.partial(chunk_cell_sums, coverage),
-                operator.add,
-            )
-        else:
-            (sums,) = cell_sums(data.X, data.Y, data.sample_weight, coverage)
+        (sums,) = self._coverage_cell_sums(data, coverage)
         if self._cell_sums is not None:
             sums = self._cell_sums.on(coverage) + sums
         self._cell_sums = sums

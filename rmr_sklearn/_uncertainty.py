@@ -34,7 +34,9 @@ and may define ``_fills_holes()``: True when the fitted model predicts its
 holes by a fill of the surface around them (default False), whose error
 away from the data then grows with the targets' variogram. A model that
 does not is measured against such a fill of its training rows instead:
-away from the data, how far its predictions depart from it enters its std.
+away from the data, how far its predictions depart from it enters its std
+(the rows' cell sums from ``_coverage_cell_sums``, as
+:class:`~rmr_sklearn._base.RMRBase` sums them for 2-d inputs).
 
 The distance to the training points is measured here, from the
 ``_training_domain()`` coverage raster; the posterior std from
@@ -66,13 +68,7 @@ from rmr_sklearn._coverage_fields import (
     residual_sums,
     row_distance,
 )
-from rmr_sklearn._hole_fill import (
-    cell_sums,
-    chunk_group_cell_sums,
-    fill_holes,
-    held_out_hole_fills,
-    summed_groups,
-)
+from rmr_sklearn._hole_fill import fill_holes, held_out_hole_fills
 
 __all__ = ["CalibratesPredictions", "DelegatesCalibration"]
 
@@ -218,7 +214,9 @@ class CalibratesPredictions:
                 *data.rows(variogram_rows(data.n_samples, _seed_of(self)))
             )
         elif coverage is not None:
-            groups = self._group_cell_sums(data, plan, coverage)
+            groups = self._coverage_cell_sums(
+                data, coverage, plan.labels, plan.n_groups
+            )
             departures = [
                 np.zeros_like(mean) if fill is None else mean - fill.blended(X, mean)
                 for fill, mean, (X, _, _) in zip(
@@ -253,31 +251,6 @@ class CalibratesPredictions:
         )
         self._set_uncertainty_calibration(calibration)
         return self
-
-    def _group_cell_sums(self, data, plan, coverage):
-        """The hole fill's cell sums of each group of ``plan`` (numpy rows,
-        or dask chunk by chunk on the workers)."""
-        if not data.is_dask:
-            return cell_sums(
-                data.X,
-                data.Y,
-                data.sample_weight,
-                coverage,
-                plan.labels,
-                plan.n_groups,
-            )
-        from rmr_sklearn._dask import dask_reduce
-
-        return dask_reduce(
-            data.X,
-            data.Y,
-            data.sample_weight,
-            self._chunk_validator(),
-            functools.partial(
-                chunk_group_cell_sums, coverage, plan.labels, plan.n_groups
-            ),
-            summed_groups,
-        )
 
     def _residual_scale_field(self, data, coverage):
         """The local scale of the fitted model's residuals on the training

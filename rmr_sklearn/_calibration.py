@@ -654,14 +654,10 @@ def _std_power(residuals, base, far, block):
     blocks = _far_blocks(far, block)
     if len(blocks) < MIN_POWER_BLOCKS:
         return None, None
-    log_rms = np.log([np.sqrt(np.mean(residuals[b] ** 2, axis=0)) for b in blocks])
+    with np.errstate(divide="ignore"):  # a block of no residual: no slope
+        log_rms = np.log([np.sqrt(np.mean(residuals[b] ** 2, axis=0)) for b in blocks])
     log_base = np.array([np.log(base[rows]).mean(axis=0) for rows in blocks])
-    power = np.ones(base.shape[1])
-    for t in range(base.shape[1]):
-        spread = log_base[:, t] - log_base[:, t].mean()
-        if np.sum(spread**2) > 0 and np.all(np.isfinite(log_rms[:, t])):
-            slope = np.sum(spread * (log_rms[:, t] - log_rms[:, t].mean()))
-            power[t] = slope / np.sum(spread**2)
+    power = _slopes(log_base, log_rms, np.ones(len(blocks)))
     reference = np.exp(np.log(base[far]).mean(axis=0))
     return np.clip(power, 1.0, _MAX_STD_POWER), reference
 
@@ -728,13 +724,21 @@ def _held_out_growth(variogram, residuals, distance):
     log_rms = 0.5 * np.log(
         np.maximum([np.mean(residuals[rows] ** 2, axis=0) for rows in bins], 1e-300)
     )
-    power = np.ones(std.shape[1])
-    for t in range(std.shape[1]):
-        x = log_v[:, t] - np.average(log_v[:, t], weights=counts)
-        if np.sum(counts * x**2) > 0:
-            y = log_rms[:, t] - np.average(log_rms[:, t], weights=counts)
-            power[t] = np.sum(counts * x * y) / np.sum(counts * x**2)
+    power = _slopes(log_v, log_rms, counts)
     return lags, std ** np.clip(power, 0.0, 1.0)
+
+
+def _slopes(x, y, weights):
+    """The weighted least-squares slope of each column of ``y`` on that
+    of ``x`` (both (n, T)), (T,); 1 where x does not vary or y is not
+    finite."""
+    slopes = np.ones(x.shape[1])
+    for t in range(x.shape[1]):
+        dx = x[:, t] - np.average(x[:, t], weights=weights)
+        if np.sum(weights * dx**2) > 0 and np.all(np.isfinite(y[:, t])):
+            dy = y[:, t] - np.average(y[:, t], weights=weights)
+            slopes[t] = np.sum(weights * dx * dy) / np.sum(weights * dx**2)
+    return slopes
 
 
 def _variogram_at(variogram, distance):

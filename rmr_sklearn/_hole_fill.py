@@ -501,8 +501,6 @@ def _coarsened_sums(sums, factor):
 def _coarsened(values, factor):
     """Sums over blocks of ``factor`` x ``factor`` cells (the last ones of
     each axis padded with zeros)."""
-    if factor == 1:
-        return values
     n_x, n_y = -(-values.shape[0] // factor), -(-values.shape[1] // factor)
     padded = np.zeros((n_x * factor, n_y * factor, *values.shape[2:]))
     padded[: values.shape[0], : values.shape[1]] = values

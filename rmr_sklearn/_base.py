@@ -182,11 +182,13 @@ class TrainingData:
         X, y, weight = dask.compute(self.X[rows], self.Y[rows], weight)
         return _finish_rows(X, y, weight, allow_all_zero=True)
 
-    def penalty_rows(self, n_components, random_state):
+    def penalty_rows(self, n_components, random_state, walked=False):
         """``(X, Y, sample_weight)`` of the rows an "auto" penalty is scored
         on (see :func:`~rmr_sklearn._choosing.penalty.penalty_rows`), or
         None for GCV on the statistics."""
-        rows = penalty_rows(self.n_samples, n_components, mapping_seed(random_state))
+        rows = penalty_rows(
+            self.n_samples, n_components, mapping_seed(random_state), walked
+        )
         return None if rows is None else self.rows(rows)
 
     def subset(self, rows):
@@ -374,7 +376,7 @@ class RMRBase:
         X, Y, sample_weight = data.rows(rows)
         penalties = {}
 
-        def score(scale):
+        def score(scale, neighbour):
             mapping = self._mapping_for(
                 data, params, n_components=plan.n_components, weight_scale=scale
             )
@@ -392,8 +394,10 @@ class RMRBase:
                     **engine,
                 )
             loo_rows = (X, Y, sample_weight) if stats is None else None
+            # Leave-one-out walks from the penalty of the nearest scale scored.
+            near = None if neighbour is None else penalties[neighbour]
             penalties[scale], value = auto_penalty(
-                featurize, stats, fit_intercept, loo_rows
+                featurize, stats, fit_intercept, loo_rows, near=near
             )
             return value
 

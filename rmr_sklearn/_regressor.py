@@ -628,11 +628,14 @@ class RMRegressor(
         if stats is None:
             (stats,) = self._stats(mapping, data, *self._references(data, mapping))
         rows, alpha = None, None
+        near = data.penalty_hints.get(mapping.weight_scale_)
         if self.alpha == "auto" and self.block_penalty is None:
             alpha = data.chosen_penalties.get(mapping.weight_scale_)
         if self.alpha == "auto" and alpha is None:
             n_components = feature_map_of(mapping).n_components
-            rows = data.penalty_rows(n_components, self.random_state)
+            rows = data.penalty_rows(
+                n_components, self.random_state, walked=near is not None
+            )
         if domain is None:
             domain = self._domain_for(data)
         return self._solved(
@@ -642,7 +645,7 @@ class RMRegressor(
             domain,
             rows=rows,
             alpha=alpha,
-            near=data.penalty_hints.get(mapping.weight_scale_),
+            near=near,
         )
 
     # -- public API ---------------------------------------------------------

@@ -161,6 +161,31 @@ def test_penalty_rows_are_all_few_rows_a_sample_of_more_and_none_of_many():
     assert penalty_rows(SAMPLED_MAX_ROWS + 1, 2000, seed=0) is None
 
 
+def test_a_walked_penalty_is_scored_on_fewer_rows_where_all_cost_more_than_the_fit():
+    # 1,000 rows of 1,000 features: a walk on all of them costs 2.3 fits.
+    sample = penalty_rows(CV_MAX_ROWS, 1000, seed=0, walked=True)
+    assert sample.size == 500 and np.all(np.diff(sample) > 0)
+    assert penalty_rows(CV_MAX_ROWS, 1000, seed=0) == slice(None)
+    # Twice as many features: most rows (their kernel costs little beside
+    # the fit's Gram matrix); few rows: all of them.
+    assert 500 < penalty_rows(CV_MAX_ROWS, 2000, seed=0, walked=True).size < 1000
+    assert penalty_rows(400, 1000, seed=0, walked=True) == slice(None)
+
+
+def test_the_walk_sees_the_largest_eigenvalue_of_a_centred_kernel():
+    # A centred kernel maps a vector of ones, and here its diagonal, to
+    # exactly zero: a Lanczos start there broke down (ARPACK error -9).
+    from rmr_sklearn._choosing.penalty import _largest_eigenvalue
+
+    rng = np.random.RandomState(0)
+    rows = rng.randint(-3, 4, size=(50, 200)).astype(float)
+    A = np.vstack([rows, -rows])  # centred, exactly
+    kernel = A @ A.T
+    assert not (kernel @ np.ones(100)).any() and not (kernel @ np.diag(kernel)).any()
+    assert _largest_eigenvalue(kernel) == pytest.approx(np.linalg.eigvalsh(kernel)[-1])
+    assert _largest_eigenvalue(np.zeros((100, 100))) == 0.0
+
+
 def test_a_penalty_chosen_on_a_sample_of_rows_predicts_as_well_as_gcv():
     from rmr_sklearn import RMRegressor
 

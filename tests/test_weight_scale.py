@@ -23,7 +23,7 @@ def test_rule_scale_grows_with_rows_and_is_capped_by_features():
 
 @pytest.mark.parametrize("start", [0.1, 2.0, 64.0])
 def test_search_scale_walks_to_the_minimum_on_a_sqrt2_grid(start):
-    best, tried = search_scale(lambda s: (np.log2(s) - 3.0) ** 2 + 1.0, start)
+    best, tried = search_scale(lambda s, _: (np.log2(s) - 3.0) ** 2 + 1.0, start)
     assert best == pytest.approx(8.0, rel=0.42)  # within a step of sqrt(2)
     # It only scores scales on its way, and a step beyond.
     low, high = min(best, start), max(best, start)
@@ -31,14 +31,14 @@ def test_search_scale_walks_to_the_minimum_on_a_sqrt2_grid(start):
 
 
 def test_search_scale_stops_on_a_plateau():
-    best, tried = search_scale(lambda s: 1.0, 3.0)
+    best, tried = search_scale(lambda s, _: 1.0, 3.0)
     assert best == 3.0 and len(tried) == 3
 
 
 def test_search_scale_never_scores_above_its_ceiling():
     # A score that keeps falling with the scale, as past the ceiling of
     # uniform weights a flat model's score may, by noise.
-    best, tried = search_scale(lambda s: 1.0 / s, 2.0, ceiling=5.0)
+    best, tried = search_scale(lambda s, _: 1.0 / s, 2.0, ceiling=5.0)
     assert max(tried) <= 5.0 and best == pytest.approx(4.0 * 2**0.25)
 
 
@@ -68,7 +68,8 @@ def _plan(n_samples, n_components=2000, n_features=2):
 
 def test_small_data_is_searched_with_as_many_features_as_rows():
     plan = _plan(499)
-    assert (plan.n_samples, plan.n_components) == (499, 499)
+    # The features halve down to the rows' number (here 2000 -> 1000 -> 500).
+    assert plan.n_samples == 499 and plan.n_components == 500
     assert plan.rescale == 1.0 and not plan.is_whole(499, 2000)
     assert _plan(100).n_samples == 100
     # Above the floor of 500 rows the share is at most the floor: 999 rows
@@ -77,10 +78,14 @@ def test_small_data_is_searched_with_as_many_features_as_rows():
         plan = _plan(n_samples)
         assert (plan.n_samples, plan.n_components) == (500, 500)
         assert plan.rescale == pytest.approx((n_samples / 500) ** 0.5)
-    # After a halving, fewer features alone (to 500), not fewer rows: 1,999
-    # rows searched on 500 chose a scale that lost 0.02 R² (friedman3).
+    # After a halving, as many features as rows, shrinking together in
+    # quarter octaves (not to the floor at once: 1,999 rows searched on 500
+    # lost 0.02 R² on friedman3), not fewer features alone: a DEM sample
+    # searched on 999 rows of 500 features chose a scale past the cliff of
+    # uniform weights for 1,999 rows of 2,000.
     plan = _plan(1999)
-    assert (plan.n_samples, plan.n_components) == (999, 500)
+    assert 500 < plan.n_samples == plan.n_components < 999
+    assert plan.rescale == pytest.approx((1999 / plan.n_samples) ** 0.5)
 
 
 def test_large_data_is_searched_on_a_share_scaled_back_up():
@@ -118,23 +123,50 @@ def test_auto_scale_is_not_fooled_by_a_window_of_the_dem(window):
     assert model.alpha_ < 1e3
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [3, 5])
+def test_auto_scale_of_a_sparse_dem_sample_with_as_many_features_as_rows(seed):
+    # 1,999 rows of the DEM with M = 2000: a search on 999 rows of 500
+    # features chose 0.71 M**(1/2), past the cliff where rows are as many
+    # as features (test R² 0.53 and 0.55 against 0.88 at 0.5 M**(1/2)).
+    pytest.importorskip("matplotlib")
+    from sklearn.model_selection import train_test_split
+
+    from rmr_sklearn.datasets import load_jacksboro_dem
+
+    dem = load_jacksboro_dem()
+    rows = np.random.RandomState(seed).choice(len(dem.target), 2856, replace=False)
+    X, X_test, y, y_test = train_test_split(
+        dem.data[rows], dem.target[rows], test_size=0.3, random_state=0
+    )
+    auto = RMRegressor(n_components=2000, random_state=0).fit(X, y)
+    auto = auto.score(X_test, y_test)
+    fixed = [
+        RMRegressor(n_components=2000, random_state=0, weight_scale=scale)
+        .fit(X, y)
+        .score(X_test, y_test)
+        for scale in (16.0, 22.0)
+    ]
+    assert auto > max(fixed) - 0.03
+
+
 def test_search_scale_tries_the_half_step_under_its_ceiling():
     # The best scale lies between the grid's last point and the ceiling.
-    best, tried = search_scale(lambda s: abs(np.log(s / 4.6)), 2.0, ceiling=5.0)
+    best, tried = search_scale(lambda s, _: abs(np.log(s / 4.6)), 2.0, ceiling=5.0)
     assert best == pytest.approx(2.0 * 2**1.25) and max(tried) <= 5.0
     # Not when the best is well below the ceiling.
-    best, tried = search_scale(lambda s: abs(np.log(s / 1.5)), 2.0, ceiling=50.0)
+    best, tried = search_scale(lambda s, _: abs(np.log(s / 1.5)), 2.0, ceiling=50.0)
     assert best == pytest.approx(np.sqrt(2.0)) and len(tried) == 4
 
 
 @pytest.mark.parametrize(
     "score, start, ceiling",
     [
-        (lambda s: (np.log2(s) - 3.0) ** 2 + 1.0, 0.1, None),
-        (lambda s: (np.log2(s) - 3.0) ** 2 + 1.0, 64.0, None),
-        (lambda s: 1.0, 3.0, None),
-        (lambda s: 1.0 / s, 2.0, 5.0),
-        (lambda s: abs(np.log(s / 4.6)), 2.0, 5.0),
+        (lambda s, _: (np.log2(s) - 3.0) ** 2 + 1.0, 0.1, None),
+        (lambda s, _: (np.log2(s) - 3.0) ** 2 + 1.0, 64.0, None),
+        (lambda s, _: 1.0, 3.0, None),
+        (lambda s, _: 1.0 / s, 2.0, 5.0),
+        (lambda s, _: abs(np.log(s / 4.6)), 2.0, 5.0),
     ],
 )
 @pytest.mark.parametrize("n_threads", [2, 3])

@@ -37,7 +37,7 @@ import numpy as np
 from scipy.linalg import lapack
 from scipy.sparse.linalg import eigsh
 
-from rmr_sklearn._choosing.costs import EIGH_COST, loo_cost
+from rmr_sklearn._choosing.costs import EIGH_COST, fit_cost, loo_cost, walk_cost
 from rmr_sklearn._mapping import block_sizes
 from rmr_sklearn._parallel import single_threaded_blas
 from rmr_sklearn._solve import weighted_system
@@ -70,6 +70,12 @@ SAMPLED_MAX_ROWS = 4000
 # GCV is used where its eigendecomposition costs at most this share of the
 # pass that summed its statistics.
 _GCV_SHARE = 0.2
+# A walk from a search's penalty scores at most this share of the fit's cost,
+# on no fewer rows than this (fewer, in quarter-octave steps, as M falls to
+# the rows' number: on 1,000 rows of 1,000 features all rows cost 2.3 fits,
+# 500 of them 0.4).
+_WALK_SHARE = 0.5
+_MIN_WALK_ROWS = 500
 
 
 def _centred_totals(stats, fit_intercept):
@@ -242,6 +248,20 @@ def _kernel_loo_score(kernel, residual, totals, intercept_leverage, alpha):
     return float(np.mean(np.sum(held_out**2, axis=0) / totals))
 
 
+def _largest_eigenvalue(kernel):
+    """The largest eigenvalue of a positive semi-definite ``kernel``, by a
+    Lanczos iteration from a seeded random start (ones lie in the null space
+    of a centred kernel, and so may its diagonal), densely for a few rows."""
+    if len(kernel) <= 64:
+        return float(np.linalg.eigvalsh(kernel)[-1])
+    if not kernel.any():
+        return 0.0
+    start = np.random.RandomState(0).uniform(0.5, 1.5, len(kernel))
+    return float(
+        eigsh(kernel, k=1, which="LA", v0=start, tol=0, return_eigenvectors=False)[0]
+    )
+
+
 def loo_walk(S, Y, sample_weight, relative_alphas, fit_intercept, near):
     """The penalty of :func:`loo_scores`'s grid whose score is lowest near
     ``near``: the walk from the grid's point nearest to it while the score
@@ -271,15 +291,7 @@ def loo_walk(S, Y, sample_weight, relative_alphas, fit_intercept, near):
     """
     A, residual, intercept_leverage = _centred_rows(S, Y, sample_weight, fit_intercept)
     kernel = A @ A.T
-    largest = eigsh(
-        kernel,
-        k=1,
-        which="LA",
-        v0=np.ones(len(kernel)),
-        tol=0,
-        return_eigenvectors=False,
-    )[0]
-    alphas = relative_alphas * max(float(largest), np.finfo(np.float64).tiny)
+    alphas = relative_alphas * max(_largest_eigenvalue(kernel), np.finfo(float).tiny)
     totals = _nonzero_totals(np.sum(residual**2, axis=0))
     scores = {}
 
@@ -351,12 +363,14 @@ def chooses_by_gcv(n_samples, n_components):
     )
 
 
-def penalty_rows(n_samples, n_components, seed):
+def penalty_rows(n_samples, n_components, seed, walked=False):
     """The rows whose leave-one-out scores an "auto" penalty: all of them
     (a slice) up to ``CV_MAX_ROWS``; a seeded random ``CV_MAX_ROWS`` of up to
     ``SAMPLED_MAX_ROWS`` where that costs less than a GCV of the M x M
     statistics and the GCV would cost more than a fifth of their pass; None
-    (GCV) otherwise.
+    (GCV) otherwise. A penalty ``walked`` from a search's (see
+    :func:`choose_alpha`) is scored on fewer rows where they would cost
+    more than half the fit, down to 500.
 
     A penalty is an absolute ``alpha`` of summed statistics, nearly the same
     on a share of the rows when the share is not small: the one chosen on
@@ -365,12 +379,23 @@ def penalty_rows(n_samples, n_components, seed):
     where GCV chose too weak a penalty. On 35,751 rows of planet it was 440
     times GCV's, and the test MSE 1.8 times (``benchmarks/bench_defaults.py``).
     """
-    if n_samples <= CV_MAX_ROWS:
-        return slice(None)
     if chooses_by_gcv(n_samples, n_components):
         return None
+    count = min(n_samples, CV_MAX_ROWS)
+    if walked:
+        budget = _WALK_SHARE * fit_cost(n_samples, n_components)
+
+        def cost(rows):
+            if rows <= n_components:
+                return walk_cost(rows, n_components)
+            return loo_cost(rows, n_components)
+
+        while count > _MIN_WALK_ROWS and cost(count) > budget:
+            count = max(_MIN_WALK_ROWS, int(count / 2**0.25))
+    if count == n_samples:
+        return slice(None)
     rng = np.random.RandomState(seed)
-    return np.sort(rng.choice(n_samples, CV_MAX_ROWS, replace=False))
+    return np.sort(rng.choice(n_samples, count, replace=False))
 
 
 def auto_penalty(

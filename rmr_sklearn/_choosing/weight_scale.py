@@ -22,7 +22,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rmr_sklearn._choosing.costs import EIGH_COST, loo_cost
+from rmr_sklearn._choosing.costs import (
+    EIGH_COST,
+    SINE_COST,
+    fit_cost,
+    loo_cost,
+    walk_cost,
+)
 from rmr_sklearn._parallel import map_in_threads
 
 __all__ = [
@@ -95,16 +101,19 @@ def scale_ceiling(n_components, distribution, standardised_range):
 
 def search_scale(score, start, ceiling=None, n_threads=1):
     """The weight scale, on a grid sqrt(2) apart through ``start``, that
-    minimises ``score(scale)``: ``start`` and its neighbours, then steps in
-    the direction that improves until one does not, never above
+    minimises ``score(scale, neighbour)``: ``start`` and its neighbours, then
+    steps in the direction that improves until one does not, never above
     ``ceiling`` (see :func:`scale_ceiling`). When the ceiling bars the
     step up from the best scale, the half step below the ceiling is scored
     too: the best scale of uniform weights is often just under it (0.75 to
     0.8 M**(1/d) on the DEM's tiles, where the grid through the rule's
     0.7 M**(1/d) has no point).
 
-    With ``n_threads`` > 1 the scales the walk may need next are scored
-    together on that many threads (``score`` must be thread-safe); the walk
+    ``neighbour`` is the scale scored before whose value lies nearest
+    (None for the first), so that ``score`` may start from what it found
+    there (a penalty). With ``n_threads`` > 1 the scales the walk may need
+    next are scored together on that many threads (``score`` must be
+    thread-safe; the scales of one batch do not see each other); the walk
     and its result are those of one thread, a few scales more are scored.
 
     Returns
@@ -121,6 +130,11 @@ def search_scale(score, start, ceiling=None, n_threads=1):
     def allowed(k):
         return ceiling is None or scale_at(k) <= ceiling * (1 + 1e-9)
 
+    def neighbour(scale):
+        if not tried:
+            return None
+        return min(tried, key=lambda known: abs(np.log(known / scale)))
+
     def at(k, *ahead):
         """The score at step k; when it is not known, the steps ``ahead``
         (those the walk takes next if it goes on) are scored with it."""
@@ -128,9 +142,9 @@ def search_scale(score, start, ceiling=None, n_threads=1):
             return np.inf
         if scale_at(k) not in tried:
             batch = [scale_at(j) for j in (k, *ahead) if allowed(j)][:n_threads]
-            batch = [scale for scale in batch if scale not in tried]
-            values = map_in_threads(score, batch, len(batch))
-            tried.update(zip(batch, values, strict=True))
+            batch = [(scale, neighbour(scale)) for scale in batch if scale not in tried]
+            values = map_in_threads(lambda pair: score(*pair), batch, len(batch))
+            tried.update(zip((scale for scale, _ in batch), values, strict=True))
         return tried[scale_at(k)]
 
     best_k = 0
@@ -154,10 +168,6 @@ def search_scale(score, start, ceiling=None, n_threads=1):
     return float(start * _SCALE_STEP**best_k), tried
 
 
-# Rough costs, in units of one multiply-add of a Gram update: a sine and a
-# Cholesky factorisation per m**3 (an eigendecomposition's is EIGH_COST).
-_SINE_COST = 20.0
-_CHOLESKY_COST = 1.0 / 3.0
 # Scales a search typically scores, and the share of the fit it may cost.
 _TYPICAL_CANDIDATES = 5
 _SEARCH_BUDGET = 0.75
@@ -167,15 +177,25 @@ _MIN_SEARCH_FEATURES = 128
 _MIN_ALONE_FEATURES = 500
 # Fewer rows make cross-validation scores too noisy to rank scales by.
 _MIN_SEARCH_ROWS = 500
+# Rows and features shrink together by this factor where a halving would
+# go below the floor of rows.
+_SHRINK_STEP = 2.0**0.25
 
 
 def criterion_cost(n_samples, n_components, cv_max_rows, pass_speedup=1.0):
-    """The cost of scoring one scale: leave-one-out on materialised features
-    (at most ``cv_max_rows`` rows), else a statistics pass and GCV."""
+    """The cost of a typical search's scores of one scale each: leave-one-out
+    on materialised features (at most ``cv_max_rows`` rows; the first scale
+    by an eigendecomposition, the others, on no more rows than features, by
+    a walk from a neighbour's penalty), else a statistics pass and GCV."""
     if n_samples <= cv_max_rows:
-        return n_samples * n_components * _SINE_COST + loo_cost(n_samples, n_components)
-    return (
-        n_samples * n_components * (n_components + _SINE_COST) / pass_speedup
+        sines = n_samples * n_components * SINE_COST
+        first = loo_cost(n_samples, n_components)
+        others = first
+        if n_samples <= n_components:
+            others = walk_cost(n_samples, n_components)
+        return _TYPICAL_CANDIDATES * sines + first + (_TYPICAL_CANDIDATES - 1) * others
+    return _TYPICAL_CANDIDATES * (
+        n_samples * n_components * (n_components + SINE_COST) / pass_speedup
         + EIGH_COST * n_components**3
     )
 
@@ -219,21 +239,20 @@ def plan_search(
     features the best scale follows the rows (the rule's sqrt(n) branch), so
     it is searched at the fit's scale. Then rows and features halve together,
     keeping at least 500 rows (data of fewer than 1,000 rows with as many
-    features go down to 500) and 128 features, then the features alone down
-    to 500; the best scale found is
+    features go down to 500) and 128 features; then, with as many features
+    as rows, both shrink in quarter octaves down to 500 rows, else the
+    features alone down to 500. The cost of a scale's score counts a walk
+    from its neighbour's penalty (see :func:`criterion_cost`). The best
+    scale found is
     scaled up by ``(min(n, M) / min(n', M'))**(1/d)``: the finest detail a
     model resolves grows as min(n, M)**(1/d) in d dimensions (measured:
     x sqrt(2) per doubling of M in 2-d terrain).
     """
-    fit = (
-        n_samples * n_components * (n_components + _SINE_COST) / pass_speedup
-        + _CHOLESKY_COST * n_components**3
-    )
+    fit = fit_cost(n_samples, n_components, pass_speedup)
     budget = _SEARCH_BUDGET * fits_served * fit
 
     def affordable(rows, features):
-        cost = criterion_cost(rows, features, cv_max_rows, pass_speedup)
-        return _TYPICAL_CANDIDATES * cost <= budget
+        return criterion_cost(rows, features, cv_max_rows, pass_speedup) <= budget
 
     rows, features = n_samples, n_components
     floor = max(_MIN_SEARCH_FEATURES, min(rows, n_components))
@@ -247,12 +266,21 @@ def plan_search(
             # Data of fewer than 1,000 rows, with as many features, go down to
             # the floor of rows (999 rows: 500, as 1,000 do, not 999). Not
             # with fewer features (the scale chosen on 500 rows of 250 lost up
-            # to 0.01 R²: friedman3, 5-d sines), nor after a halving (1,999
-            # rows of friedman3 searched on 500 lost 0.02 R² at M = 2000).
+            # to 0.01 R²: friedman3, 5-d sines).
             or (rows == n_samples > _MIN_SEARCH_ROWS and features >= rows)
         )
     ):
         fewer = max(_MIN_SEARCH_ROWS, rows // 2)
+        rows, features = fewer, max(_MIN_SEARCH_FEATURES, features * fewer // rows)
+    # After a halving, with as many features as rows, both shrink further in
+    # smaller steps: fewer features alone would score a problem of more rows
+    # than features, whose best scale is not the fit's. A DEM sample of 1,999
+    # rows searched on 999 of 500 features chose 0.71 M**(1/2) at M = 2000,
+    # where rows and features are as many, and uniform weights fall off a
+    # cliff past 0.65 M**(1/2) (test R² 0.53 against 0.88 at 0.5). Not to the
+    # floor at once: 1,999 rows of friedman3 searched on 500 lost 0.02 R².
+    while not affordable(rows, features) and features >= rows > _MIN_SEARCH_ROWS:
+        fewer = max(_MIN_SEARCH_ROWS, int(rows / _SHRINK_STEP))
         rows, features = fewer, max(_MIN_SEARCH_FEATURES, features * fewer // rows)
     # Then the features alone, to no fewer than 500: the eigendecomposition
     # of 999 rows is of 500 x 500 in the primal (friedman2 and 3 at 2,000

@@ -554,7 +554,7 @@ class PredictsRows(CalibratesPredictions):
         """
         X = self._validate_rows(X)
         functions = self._row_functions(return_std)
-        self._warn_if_outside_domain(X)
+        self._warn_if_outside_domain(self._training_domain().n_outside(X), X.shape[0])
         results = self._apply_rows(X, functions)
         return tuple(results) if return_std else results[0]
 
@@ -610,7 +610,8 @@ class PredictsRows(CalibratesPredictions):
             distance = self._training_domain().distance(grid_points(xs, ys))
             masked = (distance > mask_distance).reshape(ys.size, xs.size)
         else:
-            self._warn_if_outside_domain(grid_points(xs, ys))
+            far = self._training_domain().n_outside_grid(xs, ys)
+            self._warn_if_outside_domain(far, xs.size * ys.size)
         results = [grid for grid in self._grids(xs, ys, return_std) if grid is not None]
         for result in results:
             if masked is not None:
@@ -618,11 +619,12 @@ class PredictsRows(CalibratesPredictions):
         results = [result[0] if single_target else result for result in results]
         return tuple(results) if return_std else results[0]
 
-    def _warn_if_outside_domain(self, X):
-        far = self._training_domain().n_outside(X)
+    def _warn_if_outside_domain(self, far, n_points):
+        """Warn that ``far`` of ``n_points`` lie far outside ``domain_``
+        (see :meth:`~rmr_sklearn._domain.Domain.n_outside`), if any."""
         if far:
             warnings.warn(
-                f"{far} of the {X.shape[0]} points to predict at lie outside the "
+                f"{far} of the {n_points} points to predict at lie outside the "
                 "training domain (domain_, widened by 5% of its width), where a "
                 "random mapping model follows no data; restrict the query to "
                 "domain_, or mask it (mask_distance).",

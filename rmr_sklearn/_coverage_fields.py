@@ -13,7 +13,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from rmr_sklearn._domain import COVERAGE_CELLS
+
 __all__ = [
+    "FIELD_GRID_POINTS",
     "Raster",
     "cell_index",
     "coarse_axis",
@@ -44,6 +47,11 @@ LOCAL_EXPONENT = 0.35
 # The posterior std of a grid is evaluated on at most this many points per
 # axis and interpolated: it is smooth, and per point it costs M² a point.
 COARSE_GRID_POINTS = 32
+# The rest of a grid's calibrated std but the departure from a fill follows
+# the coverage raster's fields (bilinear between its cells' centres) and the
+# posterior: it is evaluated on at most this many points per axis, twice the
+# raster's cells, and interpolated.
+FIELD_GRID_POINTS = 2 * COVERAGE_CELLS
 
 
 def group_occupancy(X, labels, n_groups, coverage):

@@ -8,6 +8,7 @@ raster to mask grid cells far from every training point (as verde's
 ``distance_mask`` does from the data themselves).
 """
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,6 +20,7 @@ __all__ = [
     "OutsideDomainWarning",
     "bounding_box",
     "merge_boxes",
+    "grid_outside_share",
     "outside_share",
 ]
 
@@ -56,12 +58,29 @@ def merge_boxes(box, other):
     )
 
 
+def _grown(box, margin):
+    """``(low, high)`` of ``box`` grown by ``margin`` of its width on every
+    side."""
+    width = box[:, 1] - box[:, 0]
+    return box[:, 0] - margin * width, box[:, 1] + margin * width
+
+
 def outside_share(X, box, margin=FAR_OUTSIDE):
     """Number of rows of X outside ``box`` grown by ``margin`` of its width on
     every side."""
-    width = box[:, 1] - box[:, 0]
-    low, high = box[:, 0] - margin * width, box[:, 1] + margin * width
+    low, high = _grown(box, margin)
     return int(np.count_nonzero(np.any((X < low) | (X > high), axis=1)))
+
+
+def grid_outside_share(xs, ys, box, margin=FAR_OUTSIDE):
+    """:func:`outside_share` of the points of the grid ``xs`` x ``ys`` (a
+    2-d box), from its axes: the grid less the points inside on both."""
+    low, high = _grown(box, margin)
+    inside = [
+        np.count_nonzero((axis >= low[k]) & (axis <= high[k]))
+        for k, axis in enumerate((xs, ys))
+    ]
+    return int(xs.size * ys.size - inside[0] * inside[1])
 
 
 @dataclass(frozen=True)
@@ -163,10 +182,22 @@ class Domain:
         :func:`outside_share`) when they are worth a warning: at least
         ``OUTSIDE_SHARE`` of the rows, or any of them ``WELL_OUTSIDE`` widths
         out; else 0."""
-        far = outside_share(X, self.box)
-        if far >= OUTSIDE_SHARE * X.shape[0] or outside_share(
-            X, self.box, WELL_OUTSIDE
-        ):
+        return self._worth_warning(
+            functools.partial(outside_share, X, self.box), X.shape[0]
+        )
+
+    def n_outside_grid(self, xs, ys):
+        """:meth:`n_outside` of the points of the grid ``xs`` x ``ys``."""
+        return self._worth_warning(
+            functools.partial(grid_outside_share, xs, ys, self.box), xs.size * ys.size
+        )
+
+    @staticmethod
+    def _worth_warning(count_outside, n_points):
+        """``count_outside(margin)`` at ``FAR_OUTSIDE`` when a warning is
+        worth it (see :meth:`n_outside`), else 0."""
+        far = count_outside(FAR_OUTSIDE)
+        if far >= OUTSIDE_SHARE * n_points or count_outside(WELL_OUTSIDE):
             return far
         return 0
 

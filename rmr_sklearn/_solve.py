@@ -18,7 +18,7 @@ import warnings
 
 import numpy as np
 from scipy import linalg
-from scipy.linalg import lapack
+from scipy.linalg import blas, lapack
 
 __all__ = [
     "CLOSED_FORM_SOLVERS",
@@ -440,10 +440,12 @@ class RidgePosterior:
             if info != 0:
                 raise linalg.LinAlgError("singular factor")
             self._whitening = np.tril(inverse).T
+            self._triangular = True
         except linalg.LinAlgError:
             eigenvalues, eigenvectors = linalg.eigh(system, check_finite=False)
             kept = eigenvalues > _null_space_cutoff(eigenvalues)
             self._whitening = eigenvectors[:, kept] / np.sqrt(eigenvalues[kept])
+            self._triangular = False
         return self._whitening
 
     def _finish(self, stats, coef, intercept, penalty, fit_intercept):
@@ -469,7 +471,11 @@ class RidgePosterior:
         S = np.asarray(S, dtype=np.float64)
         if self._fit_intercept:
             S = S - self._mean_features
-        whitened = S @ self._whitening
+        if self._triangular:
+            # (Wᵀ Sᵀ)ᵀ, W upper triangular: half a dense product's work.
+            whitened = blas.dtrmm(1.0, self._whitening, S.T, trans_a=1).T
+        else:
+            whitened = S @ self._whitening
         leverage = np.einsum("ij,ij->i", whitened, whitened)
         return (1.0 + leverage + self._intercept_variance)[:, None] * (
             self.noise_variance

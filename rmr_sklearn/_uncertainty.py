@@ -58,6 +58,7 @@ from rmr_sklearn._calibration import (
     variogram_rows,
 )
 from rmr_sklearn._coverage_fields import (
+    FIELD_GRID_POINTS,
     coarse_axis,
     field_at,
     grid_distance,
@@ -326,7 +327,7 @@ class CalibratesPredictions:
             half = calibration.half_width(std, distance, coverage)
             return np.concatenate([mean - half, mean + half], axis=1).astype(X.dtype)
 
-        self._warn_if_outside_domain(X)
+        self._warn_if_outside_domain(self._training_domain().n_outside(X), X.shape[0])
         _, n_targets = self._target_shape()
         (both,) = self._apply_rows(X, [bounds], n_columns=2 * n_targets)
         lower, upper = both[:, :n_targets], both[:, n_targets:]
@@ -426,16 +427,17 @@ class CalibratesPredictions:
 
     def _grids(self, xs, ys, return_std):
         """The grid of values and, with ``return_std``, of the std: the
-        calibrated one when the model was, whose posterior std (if a feature)
-        is evaluated on at most 32 x 32 points and interpolated, as it costs
-        M² a point."""
+        calibrated one when the model was. Its posterior std (if a feature)
+        is evaluated on at most 32 x 32 points, as it costs M² a point, and
+        all but the departure from a fill on at most 512 x 512 (it follows
+        the coverage raster's fields), then interpolated."""
         calibration = self._uncertainty_calibration() if return_std else None
         if calibration is None:
             return self._grid_values(xs, ys, return_std)
         grid, _ = self._grid_values(xs, ys, False)
-        distance = grid_distance(
-            self._training_domain().coverage, xs, ys, calibration.hole_near
-        )
+        xf, yf = coarse_axis(xs, FIELD_GRID_POINTS), coarse_axis(ys, FIELD_GRID_POINTS)
+        coverage = self._training_domain().coverage
+        distance = grid_distance(coverage, xf, yf, calibration.hole_near)
         posterior = None
         if calibration.uses_posterior:
             xc, yc = coarse_axis(xs), coarse_axis(ys)
@@ -444,16 +446,15 @@ class CalibratesPredictions:
             _, posterior_std = self._row_predictors(True)
             points = np.column_stack([np.tile(xc, yc.size), np.repeat(yc, xc.size)])
             coarse = posterior_std(points).reshape(yc.size, xc.size, -1)
-            variance = grid_interpolation(np.swapaxes(coarse**2, 0, 1), xc, yc, xs, ys)
+            variance = grid_interpolation(np.swapaxes(coarse**2, 0, 1), xc, yc, xf, yf)
             posterior = np.sqrt(np.maximum(variance, 0.0))
-        scale = calibration.grid_local_scale(xs, ys)
-        lag = None
-        if calibration.grows_by_lag:
-            lag = grid_distance(self._training_domain().coverage, xs, ys)
-        departure = None
+        scale = calibration.grid_local_scale(xf, yf)
+        lag = grid_distance(coverage, xf, yf) if calibration.grows_by_lag else None
+        std = calibration.std(posterior, distance, scale, lag)
+        if not (np.array_equal(xf, xs) and np.array_equal(yf, ys)):
+            std = grid_interpolation(np.swapaxes(std, 0, 1), xf, yf, xs, ys)
         if calibration.reference_fill is not None:
-            departure = calibration.grid_departure(xs, ys, grid)
-        std = calibration.std(posterior, distance, scale, lag, departure)
+            std = np.hypot(std, calibration.grid_departure(xs, ys, grid))
         return grid, np.moveaxis(std, -1, 0).astype(grid.dtype, copy=False)
 
 

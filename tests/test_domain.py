@@ -91,6 +91,22 @@ def test_a_few_rows_just_outside_are_no_warning_but_many_or_far_ones_are():
     assert domain.n_outside(np.array([[1.1] * 10])) == 1  # a lone query
 
 
+def test_a_grid_counts_its_points_outside_from_its_axes():
+    from rmr_sklearn._domain import grid_outside_share, outside_share
+    from rmr_sklearn._model import grid_points
+
+    box = np.array([[0.0, 10.0], [-5.0, 5.0]])
+    xs, ys = np.linspace(-3, 14, 41), np.linspace(-9, 4, 23)
+    for margin in (0.0, 0.05, 0.5):
+        assert grid_outside_share(xs, ys, box, margin) == outside_share(
+            grid_points(xs, ys), box, margin
+        )
+    domain = Domain(box)
+    assert domain.n_outside_grid(xs, ys) == domain.n_outside(grid_points(xs, ys)) > 0
+    inside = np.linspace(0, 10, 5), np.linspace(-5, 5, 5)
+    assert domain.n_outside_grid(*inside) == 0
+
+
 def test_a_routine_cross_validation_in_10_d_does_not_warn():
     from sklearn.datasets import make_regression
     from sklearn.model_selection import cross_val_score

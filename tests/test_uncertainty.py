@@ -79,6 +79,17 @@ def test_large_grid_std_interpolates_the_posterior(calibrated):
     assert np.median(np.abs(grid_std.ravel() / std - 1)) < 0.05
 
 
+def test_a_grid_finer_than_the_raster_interpolates_the_calibrated_std(calibrated):
+    # Past 512 points an axis, all but the departure from the fill is
+    # evaluated on 512 and interpolated: it follows the raster's fields.
+    xs, ys = np.linspace(-20, 1020, 700), np.linspace(0, 1000, 530)
+    _, grid_std = calibrated.predict_grid(xs, ys, return_std=True)
+    points = np.column_stack([np.tile(xs, ys.size), np.repeat(ys, xs.size)])
+    _, std = calibrated.predict(points, return_std=True)
+    error = np.abs(grid_std.ravel() / std - 1)
+    assert np.median(error) < 0.005 and np.quantile(error, 0.99) < 0.05
+
+
 def test_a_new_fit_forgets_compact_and_pickle_keep(holed, calibrated):
     X, y, X_hole, _ = holed
     model = pickle.loads(pickle.dumps(calibrated))

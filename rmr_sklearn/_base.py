@@ -577,7 +577,8 @@ class PredictsRows(CalibratesPredictions):
             Also return the predictive standard deviations (see
             :meth:`predict`), point by point; after :meth:`calibrate`, the
             calibrated ones, whose posterior part is evaluated on at most
-            32 x 32 points and interpolated.
+            32 x 32 points and the rest but the departure from a fill on at
+            most 512 x 512, then interpolated.
         mask_distance : float, default=None
             Give NaN where the nearest training point is farther than this,
             in the inputs' units (as verde's ``distance_mask``). Distances are

@@ -105,14 +105,18 @@ def test_loo_scores_equal_sklearn_ridge_leaving_each_row_out(
         assert score == pytest.approx(np.mean(sse / totals), rel=1e-7)
 
 
+@pytest.mark.parametrize("n_rows", [30, 120])
 @pytest.mark.parametrize("fit_intercept", [True, False])
-def test_loo_walk_stops_at_the_grids_best_near_its_start(features, fit_intercept):
+def test_loo_walk_stops_at_the_grids_best_near_its_start(
+    features, fit_intercept, n_rows
+):
     # 30 weighted rows of 40 features, two targets: the walk factorises the
-    # rows' kernel. From near the best penalty of every penalty's
-    # eigendecomposition it finds that one, and from anywhere a penalty
-    # whose neighbours on the grid score higher, with the same score.
+    # rows' kernel; 120 rows: the features' Gram. From near the best penalty
+    # of every penalty's eigendecomposition it finds that one, and from
+    # anywhere a penalty whose neighbours on the grid score higher, with the
+    # same score.
     _, Y, S, weights, _ = features
-    Y, S, weights = Y[:30], S[:30], weights[:30]
+    Y, S, weights = Y[:n_rows], S[:n_rows], weights[:n_rows]
     alphas, scores = loo_scores(S, Y, weights, RELATIVE_ALPHAS, fit_intercept)
     best = int(np.argmin(scores))
     for near in alphas[max(best - 2, 0) : best + 3] * 1.05:

@@ -12,10 +12,10 @@ EIGH_COST = 10.0
 SINE_COST = 20.0
 CHOLESKY_COST = 1.0 / 3.0
 # A penalty a leave-one-out walk scores: the Cholesky factorisation of the
-# penalised kernel and the inverse of its factor (2/3 m**3); a walk from a
-# good guess scores about three (2.7 a walk on friedman1's 1,000 rows: the
-# search's and the fit's).
-_WALK_SCORE_COST = 2.0 / 3.0
+# penalised kernel and the inverse of its factor (2/3 m**3, m rows), or with
+# more rows than features that of the Gram (1/3 M**3) and a triangular solve
+# of every row (n M**2); a walk from a good guess scores about three (2.7 a
+# walk on friedman1's 1,000 rows: the search's and the fit's).
 _WALK_SCORES = 3
 
 
@@ -41,6 +41,9 @@ def loo_cost(n_samples, n_components):
 def walk_cost(n_samples, n_components):
     """The cost of a leave-one-out walk from a good guess
     (:func:`~rmr_sklearn._choosing.penalty.loo_walk`) on ``n_samples`` rows
-    of no fewer ``n_components`` features: their kernel, and a
-    factorisation per penalty scored."""
-    return n_samples**2 * n_components + _WALK_SCORES * _WALK_SCORE_COST * n_samples**3
+    of ``n_components`` features: the rows' kernel (or the features' Gram,
+    with more rows than features) and a factorisation per penalty scored."""
+    n, m = n_samples, n_components
+    if n <= m:
+        return n * n * m + _WALK_SCORES * (2.0 / 3.0) * n**3
+    return n * m * m + _WALK_SCORES * (CHOLESKY_COST * m**3 + n * m * m)

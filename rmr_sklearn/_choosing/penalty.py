@@ -248,6 +248,26 @@ def _kernel_loo_score(kernel, residual, totals, intercept_leverage, alpha):
     return float(np.mean(np.sum(held_out**2, axis=0) / totals))
 
 
+def _gram_loo_score(gram, A, residual, totals, intercept_leverage, alpha):
+    """:func:`_kernel_loo_score` from the features' centred Gram ``G = AᵀA``
+    (more rows than features) and one Cholesky factorisation ``Uᵀ U`` of
+    ``G + alpha I``: with ``B = U⁻ᵀ Aᵀ`` the hat matrix is ``q qᵀ + Bᵀ B``,
+    its diagonal ``B``'s squared column norms."""
+    system = gram.copy()
+    system.flat[:: len(system) + 1] += alpha
+    factor, info = lapack.dpotrf(system.T, lower=0, clean=1, overwrite_a=1)
+    if info != 0:
+        return np.inf
+    # A.T is A's rows in LAPACK's (Fortran) order: solved without a copy.
+    whitened, info = lapack.dtrtrs(factor, A.T, lower=0, trans=1)
+    if info != 0:
+        return np.inf
+    errors = residual - whitened.T @ (whitened @ residual)
+    leverage = np.einsum("ij,ij->j", whitened, whitened) + intercept_leverage
+    held_out = errors / np.maximum(1.0 - leverage, 1e-12)[:, None]
+    return float(np.mean(np.sum(held_out**2, axis=0) / totals))
+
+
 def _largest_eigenvalue(kernel):
     """The largest eigenvalue of a positive semi-definite ``kernel``, by a
     Lanczos iteration from a seeded random start (ones lie in the null space
@@ -270,19 +290,16 @@ def loo_walk(S, Y, sample_weight, relative_alphas, fit_intercept, near):
     shoulder (several targets whose best penalties differ) the walk may
     stop at the shoulder nearest ``near``, a local best.
 
-    For rows no more than features: each penalty scored costs one Cholesky
+    For rows no more than features each penalty scored costs one Cholesky
     factorisation of the rows' kernel, and the three to five a walk from a
     good guess takes cost about half of :func:`loo_scores`'s
     eigendecomposition (on one thread, 500 rows of 500 features: 0.019 s
     against 0.035 s; 1,000 rows of 2,000: 0.14 s against 0.23 s). With
-    more rows than features the features' Gram matrix would be factorised,
-    and a triangular solve of every row added to each penalty (three
-    penalties of 999 rows of 500 features: 0.040 s against 0.057 s); a fit
-    meets that case only with fewer features than the 1,000 rows its
-    penalty is chosen on, so :func:`choose_alpha` keeps the
-    eigendecomposition there. The grid's scale, the
-    kernel's largest eigenvalue, comes from a Lanczos iteration (equal to
-    the eigendecomposition's to 1e-15).
+    more rows than features, one of the features' Gram matrix and a
+    triangular solve of every row (three penalties of 999 rows of 500
+    features: 0.040 s against 0.057 s). The grid's scale, the largest
+    eigenvalue of the smaller of the two, comes from a Lanczos iteration
+    (equal to the eigendecomposition's to 1e-15).
 
     Returns
     -------
@@ -290,15 +307,19 @@ def loo_walk(S, Y, sample_weight, relative_alphas, fit_intercept, near):
     score : float
     """
     A, residual, intercept_leverage = _centred_rows(S, Y, sample_weight, fit_intercept)
-    kernel = A @ A.T
-    alphas = relative_alphas * max(_largest_eigenvalue(kernel), np.finfo(float).tiny)
+    dual = A.shape[0] <= A.shape[1]
+    system = A @ A.T if dual else A.T @ A
+    alphas = relative_alphas * max(_largest_eigenvalue(system), np.finfo(float).tiny)
     totals = _nonzero_totals(np.sum(residual**2, axis=0))
     scores = {}
 
     def score(i):
         if i not in scores:
-            scores[i] = _kernel_loo_score(
-                kernel, residual, totals, intercept_leverage, alphas[i]
+            common = (residual, totals, intercept_leverage, alphas[i])
+            scores[i] = (
+                _kernel_loo_score(system, *common)
+                if dual
+                else _gram_loo_score(system, A, *common)
             )
         return scores[i]
 
@@ -319,8 +340,8 @@ def choose_alpha(stats, fit_intercept, *, rows=None, penalty_weights=None, near=
     statistics. With ``penalty_weights`` the penalty of coefficient j is
     ``alpha * w_j`` (the features are rescaled by ``1 / sqrt(w)``, as in
     :func:`~rmr_sklearn._solve.weighted_system`). A penalty ``near`` the
-    best (a smaller problem's, scaled) lets leave-one-out on no more rows
-    than features walk the grid from there (:func:`loo_walk`).
+    best (a smaller problem's, scaled, or a neighbouring scale's) lets
+    leave-one-out walk the grid from there (:func:`loo_walk`).
 
     Returns
     -------
@@ -333,7 +354,7 @@ def choose_alpha(stats, fit_intercept, *, rows=None, penalty_weights=None, near=
         S, Y, sample_weight = rows
         if penalty_weights is not None:
             S = S / np.sqrt(penalty_weights)
-        if near is not None and S.shape[0] <= S.shape[1]:
+        if near is not None:
             return loo_walk(S, Y, sample_weight, RELATIVE_ALPHAS, fit_intercept, near)
         alphas, scores = loo_scores(S, Y, sample_weight, RELATIVE_ALPHAS, fit_intercept)
     else:
@@ -385,12 +406,7 @@ def penalty_rows(n_samples, n_components, seed, walked=False):
     if walked:
         budget = _WALK_SHARE * fit_cost(n_samples, n_components)
 
-        def cost(rows):
-            if rows <= n_components:
-                return walk_cost(rows, n_components)
-            return loo_cost(rows, n_components)
-
-        while count > _MIN_WALK_ROWS and cost(count) > budget:
+        while count > _MIN_WALK_ROWS and walk_cost(count, n_components) > budget:
             count = max(_MIN_WALK_ROWS, int(count / 2**0.25))
     if count == n_samples:
         return slice(None)

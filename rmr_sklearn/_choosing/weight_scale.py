@@ -185,14 +185,12 @@ _SHRINK_STEP = 2.0**0.25
 def criterion_cost(n_samples, n_components, cv_max_rows, pass_speedup=1.0):
     """The cost of a typical search's scores of one scale each: leave-one-out
     on materialised features (at most ``cv_max_rows`` rows; the first scale
-    by an eigendecomposition, the others, on no more rows than features, by
-    a walk from a neighbour's penalty), else a statistics pass and GCV."""
+    by an eigendecomposition, the others by a walk from a neighbour's
+    penalty), else a statistics pass and GCV."""
     if n_samples <= cv_max_rows:
         sines = n_samples * n_components * SINE_COST
         first = loo_cost(n_samples, n_components)
-        others = first
-        if n_samples <= n_components:
-            others = walk_cost(n_samples, n_components)
+        others = walk_cost(n_samples, n_components)
         return _TYPICAL_CANDIDATES * sines + first + (_TYPICAL_CANDIDATES - 1) * others
     return _TYPICAL_CANDIDATES * (
         n_samples * n_components * (n_components + SINE_COST) / pass_speedup

@@ -182,11 +182,12 @@ _MIN_SEARCH_ROWS = 500
 _SHRINK_STEP = 2.0**0.25
 
 
-def criterion_cost(n_samples, n_components, cv_max_rows, pass_speedup=1.0):
-    """The cost of a typical search's scores of one scale each: leave-one-out
-    on materialised features (at most ``cv_max_rows`` rows; the first scale
-    by an eigendecomposition, the others by a walk from a neighbour's
-    penalty), else a statistics pass and GCV."""
+def search_cost(n_samples, n_components, cv_max_rows, pass_speedup=1.0):
+    """The cost of a typical search (five scales) on ``n_samples`` rows of
+    ``n_components`` features: leave-one-out on materialised features (at
+    most ``cv_max_rows`` rows; the first scale by an eigendecomposition, the
+    others by a walk from a neighbour's penalty), else a statistics pass and
+    GCV per scale."""
     if n_samples <= cv_max_rows:
         sines = n_samples * n_components * SINE_COST
         first = loo_cost(n_samples, n_components)
@@ -240,7 +241,7 @@ def plan_search(
     features go down to 500) and 128 features; then, with as many features
     as rows, both shrink in quarter octaves down to 500 rows, else the
     features alone down to 500. The cost of a scale's score counts a walk
-    from its neighbour's penalty (see :func:`criterion_cost`). The best
+    from its neighbour's penalty (see :func:`search_cost`). The best
     scale found is
     scaled up by ``(min(n, M) / min(n', M'))**(1/d)``: the finest detail a
     model resolves grows as min(n, M)**(1/d) in d dimensions (measured:
@@ -250,7 +251,7 @@ def plan_search(
     budget = _SEARCH_BUDGET * fits_served * fit
 
     def affordable(rows, features):
-        return criterion_cost(rows, features, cv_max_rows, pass_speedup) <= budget
+        return search_cost(rows, features, cv_max_rows, pass_speedup) <= budget
 
     rows, features = n_samples, n_components
     floor = max(_MIN_SEARCH_FEATURES, min(rows, n_components))

@@ -19,8 +19,8 @@ __all__ = [
     "Domain",
     "OutsideDomainWarning",
     "bounding_box",
-    "merge_boxes",
     "grid_outside_share",
+    "merge_boxes",
     "outside_share",
 ]
 

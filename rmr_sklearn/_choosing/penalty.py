@@ -324,13 +324,17 @@ def loo_walk(S, Y, sample_weight, relative_alphas, fit_intercept, near):
         return scores[i]
 
     best = int(np.argmin(np.abs(np.log(alphas / near))))
-    for step in (1, -1):
-        start = best
-        while 0 <= best + step < len(alphas) and score(best + step) < score(best):
-            best += step
-        if best != start:
-            break
-    return float(alphas[best]), score(best)
+    # Factorisations on one BLAS thread, as eigendecompositions (see the
+    # module docstring): on two, the default fit of a 2-d sine of 2,000 rows
+    # (seven walks of 593 rows, one of 1,000) took 1.12 s, on one 0.88 s.
+    with single_threaded_blas():
+        for step in (1, -1):
+            start = best
+            while 0 <= best + step < len(alphas) and score(best + step) < score(best):
+                best += step
+            if best != start:
+                break
+        return float(alphas[best]), score(best)
 
 
 def choose_alpha(stats, fit_intercept, *, rows=None, penalty_weights=None, near=None):

@@ -821,6 +821,9 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         check_is_fitted(self)
         return self._domain.box
 
+    def _tiles_compact(self):
+        return self._stream is None
+
     def compact(self):
         """Drop what only continuing the fit needs, from every model: the
         tiles' statistics and the rows kept for the tiles short of rows.

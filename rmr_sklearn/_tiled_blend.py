@@ -7,7 +7,8 @@ blended by the tiling's weights, at rows, on grids and held out.
 RMRegressor or None per tile, in the tiling's order), ``coarse_`` (the model
 of the tiles without one), ``hole_fill_`` (a
 :class:`~rmr_sklearn._hole_fill.HoleFill` or None), ``_target_shape_`` and
-``_domain`` when it fits, and has ``n_jobs`` and ``_engine_parameters()``.
+``_domain`` when it fits, and has ``n_jobs``, ``_engine_parameters()`` and
+``_tiles_compact()`` (whether its tiles dropped their statistics).
 """
 
 import warnings
@@ -59,7 +60,21 @@ class BlendsTiles(PredictsRows):
         """Each tile's model, the coarse one for those without their own."""
         return [self.coarse_ if model is None else model for model in self.tiles_]
 
+    def _check_tiles_keep_statistics(self):
+        """An error naming this estimator where the posterior std is asked of
+        tiles that dropped their statistics (``compact``)."""
+        if self._tiles_compact():
+            raise ValueError(
+                f"This {type(self).__name__} was made compact: compact() dropped "
+                "its tiles' statistics, which the posterior std of "
+                "predict(return_std=True) needs; refit it, and call compact() "
+                "only on the model you save."
+            )
+
     def _row_predictors(self, return_std):
+        if return_std:
+            self._check_tiles_keep_statistics()
+
         def predict_mean(X):
             mean = self._blend(X, return_std=False)[0]
             fill = self._hole_fill()
@@ -103,6 +118,8 @@ class BlendsTiles(PredictsRows):
         return [(index, *found.get(index, empty)) for index in self.tiling_.indices()]
 
     def _grid_values(self, xs, ys, return_std):
+        if return_std:
+            self._check_tiles_keep_statistics()
         _, n_targets = self._target_shape_
         grid = np.zeros((n_targets, ys.size, xs.size))
         variance = np.zeros_like(grid) if return_std else None

@@ -278,6 +278,11 @@ def test_partial_fit_errors(survey, tiled):
     compact = pickle.loads(pickle.dumps(tiled)).compact()
     with pytest.raises(ValueError, match="compacted.*partial_fit before compact"):
         compact.partial_fit(X[:100], y[:100])
+    # The std's error names the tiled model, not its tiles' RMRegressor.
+    with pytest.raises(ValueError, match="This TiledRMR was made compact"):
+        compact.predict(X[:10], return_std=True)
+    with pytest.raises(ValueError, match="This TiledRMR was made compact"):
+        compact.predict_grid(np.arange(3.0), np.arange(2.0), return_std=True)
     model = pickle.loads(pickle.dumps(tiled))
     with pytest.raises(ValueError, match="1-d y but partial_fit got y of 2"):
         model.partial_fit(X[:100], np.column_stack([y[:100], y[:100]]))

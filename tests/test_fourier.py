@@ -234,3 +234,39 @@ def test_huge_space_bandwidth_product_means_direct_and_is_refused():
             y_offset=np.zeros(1),
             s_offset=np.zeros(1000),
         )
+
+
+class _FussyPlan:
+    """A stand-in for finufft.Plan that, as finufft 2.6 does, refuses a
+    tolerance below what its points allow (here 1e-13), at setpts."""
+
+    made = []
+
+    def __init__(self, kind, dim, *, eps, **options):
+        self.eps = eps
+        _FussyPlan.made.append(eps)
+
+    def setpts(self, **points):
+        if self.eps < _FussyPlan.floor:
+            raise RuntimeError("FINUFFT eps tolerance too small to achieve")
+
+
+def test_a_plan_takes_a_larger_tolerance_where_finufft_refuses_one():
+    fussy = type("finufft", (), {"Plan": _FussyPlan})
+    points = [np.zeros(3)] * 2
+    _FussyPlan.made, _FussyPlan.floor = [], 1e-13
+    plan = _fourier.plan_transform(fussy, points, points, 1, 1e-14, 1)
+    assert plan.eps == pytest.approx(1e-13) and len(_FussyPlan.made) == 2
+    # Not past 1e-12, and another error is not retried.
+    _FussyPlan.made, _FussyPlan.floor = [], 1e-10
+    with pytest.raises(RuntimeError, match="too small"):
+        _fourier.plan_transform(fussy, points, points, 1, 1e-14, 1)
+    assert len(_FussyPlan.made) == 3
+    failing = type("finufft", (), {"Plan": _FailingPlan})
+    with pytest.raises(RuntimeError, match="malloc"):
+        _fourier.plan_transform(failing, points, points, 1, 1e-14, 1)
+
+
+class _FailingPlan(_FussyPlan):
+    def setpts(self, **points):
+        raise RuntimeError("FINUFFT general malloc failure")

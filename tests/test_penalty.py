@@ -166,7 +166,7 @@ def test_penalty_rows_are_all_few_rows_a_sample_of_more_and_none_of_many():
 
 
 def test_a_walked_penalty_is_scored_on_fewer_rows_where_all_cost_more_than_the_fit():
-    # 1,000 rows of 1,000 features: a walk on all of them costs 2.3 fits.
+    # 1,000 rows of 1,000 features: a walk on all of them costs 2.2 fits.
     sample = penalty_rows(CV_MAX_ROWS, 1000, seed=0, walked=True)
     assert sample.size == 500 and np.all(np.diff(sample) > 0)
     assert penalty_rows(CV_MAX_ROWS, 1000, seed=0) == slice(None)

@@ -72,7 +72,7 @@ SAMPLED_MAX_ROWS = 4000
 _GCV_SHARE = 0.2
 # A walk from a search's penalty scores at most this share of the fit's cost,
 # on no fewer rows than this (fewer, in quarter-octave steps, as M falls to
-# the rows' number: on 1,000 rows of 1,000 features all rows cost 2.3 fits,
+# the rows' number: on 1,000 rows of 1,000 features all rows cost 2.2 fits,
 # 500 of them 0.4).
 _WALK_SHARE = 0.5
 _MIN_WALK_ROWS = 500

@@ -2,7 +2,14 @@
 models by which a scale search and a penalty choice pick the cheaper way to
 the same result."""
 
-__all__ = ["EIGH_COST", "fit_cost", "loo_cost", "walk_cost"]
+__all__ = [
+    "CHOLESKY_COST",
+    "EIGH_COST",
+    "SINE_COST",
+    "fit_cost",
+    "loo_cost",
+    "walk_cost",
+]
 
 # A one-thread eigendecomposition costs about this many multiply-adds per m**3
 # (eigh of 1000 x 1000: 0.35 s, where a 1000**3 product took 0.05 s, on this

@@ -228,18 +228,25 @@ def loo_scores(S, Y, sample_weight, relative_alphas, fit_intercept):
     return alphas, scores
 
 
+def _penalised_factor(system, alpha):
+    """The upper Cholesky factor ``U`` of ``system + alpha I`` (``Uᵀ U``),
+    or None where it is not positive definite."""
+    penalised = system.copy()
+    penalised.flat[:: len(penalised) + 1] += alpha
+    # The transpose is the symmetric system in LAPACK's (Fortran) order, so
+    # that the wrappers do not copy it.
+    factor, info = lapack.dpotrf(penalised.T, lower=0, clean=1, overwrite_a=1)
+    return factor if info == 0 else None
+
+
 def _kernel_loo_score(kernel, residual, totals, intercept_leverage, alpha):
     """The score of :func:`loo_scores` at one penalty (``totals`` its
     denominators), from the rows' centred kernel ``K = A Aᵀ`` and one
     Cholesky factorisation ``Uᵀ U`` of ``K + alpha I``: the hat matrix is
     ``q qᵀ + I - alpha (K + alpha I)⁻¹``, and the inverse's diagonal holds
     the squared norms of ``U⁻¹``'s rows."""
-    system = kernel.copy()
-    system.flat[:: len(system) + 1] += alpha
-    # The transpose is the symmetric system in LAPACK's (Fortran) order, so
-    # that the wrappers do not copy it.
-    factor, info = lapack.dpotrf(system.T, lower=0, clean=1, overwrite_a=1)
-    if info != 0:
+    factor = _penalised_factor(kernel, alpha)
+    if factor is None:
         return np.inf
     inverse_factor, _ = lapack.dtrtri(factor, lower=0, overwrite_c=1)
     errors = alpha * (inverse_factor @ (inverse_factor.T @ residual))
@@ -253,10 +260,8 @@ def _gram_loo_score(gram, A, residual, totals, intercept_leverage, alpha):
     (more rows than features) and one Cholesky factorisation ``Uᵀ U`` of
     ``G + alpha I``: with ``B = U⁻ᵀ Aᵀ`` the hat matrix is ``q qᵀ + Bᵀ B``,
     its diagonal ``B``'s squared column norms."""
-    system = gram.copy()
-    system.flat[:: len(system) + 1] += alpha
-    factor, info = lapack.dpotrf(system.T, lower=0, clean=1, overwrite_a=1)
-    if info != 0:
+    factor = _penalised_factor(gram, alpha)
+    if factor is None:
         return np.inf
     # A.T is A's rows in LAPACK's (Fortran) order: solved without a copy.
     whitened, info = lapack.dtrtrs(factor, A.T, lower=0, trans=1)
@@ -409,7 +414,6 @@ def penalty_rows(n_samples, n_components, seed, walked=False):
     count = min(n_samples, CV_MAX_ROWS)
     if walked:
         budget = _WALK_SHARE * fit_cost(n_samples, n_components)
-
         while count > _MIN_WALK_ROWS and walk_cost(count, n_components) > budget:
             count = max(_MIN_WALK_ROWS, int(count / 2**0.25))
     if count == n_samples:

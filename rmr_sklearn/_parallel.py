@@ -22,7 +22,7 @@ from contextlib import contextmanager
 from contextvars import ContextVar
 
 from joblib import effective_n_jobs
-from threadpoolctl import ThreadpoolController, threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 __all__ = [
     "blas_threads",
@@ -52,9 +52,9 @@ def single_threaded_blas():
         if _holders == 0:
             if _control is None:
                 _control = ThreadPoolExecutor(1, thread_name_prefix="rmr-blas")
-            _limiter = _control.submit(
-                threadpool_limits, limits=1, user_api="blas"
-            ).result()
+            # The libraries found once: threadpool_limits looks for them again
+            # on every call (1 ms, six times in a default fit of 1,000 rows).
+            _limiter = _control.submit(_blas_libraries().limit, limits=1).result()
         _holders += 1
     try:
         yield
@@ -73,12 +73,16 @@ def blas_threads():
     Work that runs single-threaded LAPACK routines on Python threads instead
     (a weight-scale search's candidates) takes this many, so that it uses
     the cores a threaded BLAS would, and no more."""
+    return max([1] + [lib.num_threads for lib in _blas_libraries().lib_controllers])
+
+
+def _blas_libraries():
+    """The BLAS libraries loaded, found once (that takes a millisecond);
+    their thread counts are read and set afresh on every use."""
     global _blas_controller
     if _blas_controller is None:
-        # Finding the libraries takes milliseconds; their thread counts are
-        # read afresh on every call.
         _blas_controller = ThreadpoolController().select(user_api="blas")
-    return max([1] + [lib.num_threads for lib in _blas_controller.lib_controllers])
+    return _blas_controller
 
 
 def thread_count(n_jobs, n_tasks, *, bytes_per_thread=0, available_bytes=None):

@@ -10,10 +10,12 @@ first one set, leaving BLAS at one thread for the rest of the process).
 :func:`single_threaded_blas` keeps one limit for all the threads that ask for
 it and restores the original settings when the last of them leaves.
 
-The limit is set and restored from one long-lived control thread: OpenBLAS
-(0.3.30 here) ignores a request to raise its thread count made from another
-thread than the one that lowered it while that thread is alive, so a restore
-from whichever worker happened to leave last would silently not happen.
+The limit is set and restored from one control thread, which then ends:
+OpenBLAS (0.3.30 and 0.3.31 here) ignores a request to change its thread
+count made from another thread than the one that changed it last while that
+thread is alive. So a restore from whichever worker happened to leave last
+would silently not happen, and a control thread kept alive would make every
+later ``threadpool_limits`` of the user's own threads silently not happen.
 """
 
 import threading
@@ -50,8 +52,7 @@ def single_threaded_blas():
     global _holders, _limiter, _control
     with _lock:
         if _holders == 0:
-            if _control is None:
-                _control = ThreadPoolExecutor(1, thread_name_prefix="rmr-blas")
+            _control = ThreadPoolExecutor(1, thread_name_prefix="rmr-blas")
             # The libraries found once: threadpool_limits looks for them again
             # on every call (1 ms, six times in a default fit of 1,000 rows).
             _limiter = _control.submit(_blas_libraries().limit, limits=1).result()
@@ -63,7 +64,8 @@ def single_threaded_blas():
             _holders -= 1
             if _holders == 0:
                 _control.submit(_limiter.restore_original_limits).result()
-                _limiter = None
+                _control.shutdown()
+                _limiter = _control = None
 
 
 def blas_threads():

@@ -1,5 +1,6 @@
 """Tests of the thread and BLAS policy."""
 
+import os
 import subprocess
 import sys
 import threading
@@ -87,3 +88,28 @@ with single_threaded_blas():
     assert blas_threads() == 1
 """
     subprocess.run([sys.executable, "-c", script], check=True)
+
+
+def test_a_users_later_limits_still_apply():
+    # In a fresh process with two BLAS threads: after our limit has come and
+    # gone, the user's own threadpool_limits from the main thread take effect
+    # (with the control thread kept alive, OpenBLAS ignored them: its count
+    # stayed at 2 inside the user's limit of 1).
+    script = """
+import threadpoolctl
+from threadpoolctl import threadpool_limits
+from rmr_sklearn._parallel import blas_threads, single_threaded_blas
+if blas_threads() < 2:
+    raise SystemExit(0)  # one core: nothing to tell apart
+with single_threaded_blas():
+    assert blas_threads() == 1
+assert blas_threads() == 2
+with threadpool_limits(limits=1, user_api="blas"):
+    assert blas_threads() == 1, threadpoolctl.threadpool_info()
+    with single_threaded_blas():
+        assert blas_threads() == 1
+    assert blas_threads() == 1
+assert blas_threads() == 2
+"""
+    env = {**os.environ, "OMP_NUM_THREADS": "2", "OPENBLAS_NUM_THREADS": "2"}
+    subprocess.run([sys.executable, "-c", script], check=True, env=env)

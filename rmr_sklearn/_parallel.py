@@ -10,12 +10,13 @@ first one set, leaving BLAS at one thread for the rest of the process).
 :func:`single_threaded_blas` keeps one limit for all the threads that ask for
 it and restores the original settings when the last of them leaves.
 
-The limit is set and restored from one control thread, which then ends:
-OpenBLAS (0.3.30 and 0.3.31 here) ignores a request to change its thread
-count made from another thread than the one that changed it last while that
-thread is alive. So a restore from whichever worker happened to leave last
-would silently not happen, and a control thread kept alive would make every
-later ``threadpool_limits`` of the user's own threads silently not happen.
+The limit is set and restored from one control thread, which then ends.
+OpenBLAS (0.3.30 and 0.3.31 here) ignores some requests to change its thread
+count from another thread than the one that changed it before, while that
+one is alive (measured): a raise from another thread than the one that
+lowered it, so a restore from whichever worker happened to leave last would
+silently not happen; and, while a control thread that lowered and restored
+it lived on, every later ``threadpool_limits`` of the user's main thread.
 """
 
 import threading

@@ -24,6 +24,10 @@ from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from contextvars import ContextVar
 
+# scipy.linalg loads scipy's own BLAS, which our worker threads' factorisations
+# call: loaded with this module, it is among the libraries found once, and
+# under any limit a user sets after importing an estimator.
+import scipy.linalg  # noqa: F401
 from joblib import effective_n_jobs
 from threadpoolctl import ThreadpoolController
 
@@ -81,7 +85,8 @@ def blas_threads():
 
 def _blas_libraries():
     """The BLAS libraries loaded, found once (that takes a millisecond);
-    their thread counts are read and set afresh on every use."""
+    their thread counts are read and set afresh on every use. A BLAS that
+    another package loads later is not limited."""
     global _blas_controller
     if _blas_controller is None:
         _blas_controller = ThreadpoolController().select(user_api="blas")

@@ -113,3 +113,18 @@ assert blas_threads() == 2
 """
     env = {**os.environ, "OMP_NUM_THREADS": "2", "OPENBLAS_NUM_THREADS": "2"}
     subprocess.run([sys.executable, "-c", script], check=True, env=env)
+
+
+def test_the_limit_covers_scipys_blas():
+    # In a fresh process: the module that limits BLAS is imported first, and
+    # the libraries are found before anything else imports scipy.linalg.
+    script = """
+from threadpoolctl import threadpool_info
+from rmr_sklearn._parallel import blas_threads, single_threaded_blas
+blas_threads()
+with single_threaded_blas():
+    counts = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+assert len(counts) >= 2 and counts == [1] * len(counts), threadpool_info()
+"""
+    env = {**os.environ, "OMP_NUM_THREADS": "2", "OPENBLAS_NUM_THREADS": "2"}
+    subprocess.run([sys.executable, "-c", script], check=True, env=env)

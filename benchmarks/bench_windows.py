@@ -13,9 +13,13 @@ friedman1 in 10-d at 1,000-10,000 rows, friedman2 and 3, diabetes, M = 1000,
 and the default M = 2000),
 the default fit's time over that of a fit with the hyperparameters it chose,
 the median of a few runs in the same process (target <= 2.5), and the
-default's R² on 30% more rows held out.
+default's R² on 30% more rows held out. ``--more-sets`` adds five more
+generic sets (a 3-d sum of sines, a rougher 2-d sine, ``make_terrain``, an
+8-d linear ``make_regression`` and the 2-d sine) at 1,000, 3,000 and 6,000
+rows, M = 1000 and 2000.
 
     python benchmarks/bench_windows.py [--k 3 4 5 6] [--widen 0.25] [--cost-only]
+        [--more-sets]
 """
 
 import argparse
@@ -28,11 +32,12 @@ from sklearn.datasets import (
     make_friedman1,
     make_friedman2,
     make_friedman3,
+    make_regression,
 )
 from sklearn.model_selection import train_test_split
 
 from rmr_sklearn import RMRegressor
-from rmr_sklearn.datasets import load_jacksboro_dem
+from rmr_sklearn.datasets import load_jacksboro_dem, make_terrain
 
 FIXED_SCALES = (11.0, 15.6, 22.1, 31.3)
 
@@ -117,6 +122,36 @@ def cost_sets():
     return sets
 
 
+def _sines_3d(n):
+    rng = np.random.RandomState(1)
+    X = rng.uniform(-2, 2, size=(n, 3))
+    return X, np.sin(X).sum(axis=1) + 0.1 * rng.normal(size=n)
+
+
+def _rough_sine(n):
+    rng = np.random.RandomState(2)
+    X = rng.uniform(0, 1, size=(n, 2))
+    return X, np.sin(12 * X[:, 0]) * np.cos(9 * X[:, 1]) + 0.05 * rng.normal(size=n)
+
+
+def more_cost_sets():
+    """More generic sets for the cost table, each at 1,000, 3,000 and 6,000
+    rows (30% more held out), M = 1000 and 2000."""
+    makers = {
+        "2-d sine": _sine,
+        "3-d sines": _sines_3d,
+        "rough 2-d sine": _rough_sine,
+        "terrain": lambda n: make_terrain(n, random_state=0),
+        "linear, 8-d": lambda n: make_regression(n, 8, noise=5.0, random_state=0),
+    }
+    return [
+        (f"{name}, {n:,}, M={m}", *make(n * 10 // 7), m)
+        for name, make in makers.items()
+        for n in (1000, 3000, 6000)
+        for m in (1000, 2000)
+    ]
+
+
 def _median_seconds(make, X, y, repeats):
     times = []
     for _ in range(repeats):
@@ -126,12 +161,12 @@ def _median_seconds(make, X, y, repeats):
     return model, float(np.median(times))
 
 
-def cost_table(repeats):
+def cost_table(repeats, sets):
     print(
-        f"{'data':24s} {'default s':>10s} {'fixed s':>8s} {'ratio':>6s} "
+        f"{'data':30s} {'default s':>10s} {'fixed s':>8s} {'ratio':>6s} "
         f"{'test R2':>8s} {'scale':>7s} {'alpha':>8s}"
     )
-    for name, X, y, n_components in cost_sets():
+    for name, X, y, n_components in sets:
         X, X_test, y, y_test = train_test_split(X, y, test_size=0.3, random_state=0)
         auto, auto_seconds = _median_seconds(
             lambda m=n_components: RMRegressor(n_components=m, random_state=0),
@@ -151,7 +186,7 @@ def cost_table(repeats):
             repeats,
         )
         print(
-            f"{name:24s} {auto_seconds:10.2f} {fixed_seconds:8.2f} "
+            f"{name:30s} {auto_seconds:10.2f} {fixed_seconds:8.2f} "
             f"{auto_seconds / fixed_seconds:6.2f} {auto.score(X_test, y_test):8.4f} "
             f"{auto.weight_scale_:7.3g} {auto.alpha_:8.3g}",
             flush=True,
@@ -165,9 +200,10 @@ def main():
     parser.add_argument("--widen", type=float, default=0.25)
     parser.add_argument("--repeats", type=int, default=3, help="timings' median of")
     parser.add_argument("--cost-only", action="store_true")
+    parser.add_argument("--more-sets", action="store_true", help="see above")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
-    cost_table(args.repeats)
+    cost_table(args.repeats, cost_sets() + (more_cost_sets() if args.more_sets else []))
     if not args.cost_only:
         window_table(args.k, args.widen)
 

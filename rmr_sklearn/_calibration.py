@@ -447,7 +447,13 @@ class UncertaintyCalibration:
             )
         if departure is None:
             return grown * scale
-        return np.hypot(grown * scale, departure)
+        return self.with_departure(grown * scale, departure)
+
+    @staticmethod
+    def with_departure(std, departure):
+        """The std (..., T) of :meth:`std` without a departure, with the
+        predictions' :meth:`departure` (..., T) added in quadrature."""
+        return np.hypot(std, departure)
 
     def quantile(self, coverage):
         """The conformal quantile of each class at ``coverage``, (2, T): the

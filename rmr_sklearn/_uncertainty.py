@@ -454,7 +454,8 @@ class CalibratesPredictions:
         if not (np.array_equal(xf, xs) and np.array_equal(yf, ys)):
             std = grid_interpolation(np.swapaxes(std, 0, 1), xf, yf, xs, ys)
         if calibration.reference_fill is not None:
-            std = np.hypot(std, calibration.grid_departure(xs, ys, grid))
+            departure = calibration.grid_departure(xs, ys, grid)
+            std = calibration.with_departure(std, departure)
         return grid, np.moveaxis(std, -1, 0).astype(grid.dtype, copy=False)
 
 

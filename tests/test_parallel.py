@@ -87,7 +87,18 @@ with threadpool_limits(limits=2, user_api="blas"):
 with single_threaded_blas():
     assert blas_threads() == 1
 """
-    subprocess.run([sys.executable, "-c", script], check=True)
+    _in_a_fresh_process(script)
+
+
+def _in_a_fresh_process(script, blas_threads=None):
+    """Run ``script`` in a new Python, with ``blas_threads`` BLAS threads
+    (None: as this process's environment says)."""
+    env = dict(os.environ)
+    if blas_threads is not None:
+        env.update(
+            OMP_NUM_THREADS=str(blas_threads), OPENBLAS_NUM_THREADS=str(blas_threads)
+        )
+    subprocess.run([sys.executable, "-c", script], check=True, env=env)
 
 
 def test_a_users_later_limits_still_apply():
@@ -111,8 +122,7 @@ with threadpool_limits(limits=1, user_api="blas"):
     assert blas_threads() == 1
 assert blas_threads() == 2
 """
-    env = {**os.environ, "OMP_NUM_THREADS": "2", "OPENBLAS_NUM_THREADS": "2"}
-    subprocess.run([sys.executable, "-c", script], check=True, env=env)
+    _in_a_fresh_process(script, blas_threads=2)
 
 
 def test_the_limit_covers_scipys_blas():
@@ -126,5 +136,4 @@ with single_threaded_blas():
     counts = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
 assert len(counts) >= 2 and counts == [1] * len(counts), threadpool_info()
 """
-    env = {**os.environ, "OMP_NUM_THREADS": "2", "OPENBLAS_NUM_THREADS": "2"}
-    subprocess.run([sys.executable, "-c", script], check=True, env=env)
+    _in_a_fresh_process(script, blas_threads=2)

@@ -55,10 +55,6 @@ __all__ = [
 # summation orders do (n_jobs, batch_size), and so do ridge models solved from
 # them even at alpha=1e-6; 1e-12 is 50 times further off, for 10-20% less time.
 DEFAULT_EPS = 1e-14
-# The largest tolerance a plan falls back to where finufft cannot reach the
-# one asked (see plan_transform), and finufft's message then.
-_LARGEST_EPS = 1e-12
-_TOO_SMALL = "eps tolerance too small"
 
 _MISSING_FINUFFT = 'The nufft backend needs finufft: pip install "rmr_sklearn[fast]"'
 
@@ -326,29 +322,25 @@ def check_grid_fits(n_grid, n_trans, n_threads, what):
 def plan_transform(finufft, sources, targets, n_trans, eps, n_threads):
     """A type-3 plan from the points ``sources`` to the frequencies
     ``targets`` (lists of contiguous columns), for ``n_trans`` strengths: at
-    ``eps``, or where finufft cannot reach it on these points, at the
-    nearest of ten and a hundred times it that it can."""
-    while True:
-        plan = finufft.Plan(
-            3,
-            len(sources),
-            n_trans=n_trans,
-            eps=eps,
-            isign=1,
-            nthreads=n_threads,
-            upsampfac=_UPSAMPLING,
-        )
-        try:
-            _set_points(plan, sources, targets)
-            return plan
-        except RuntimeError as error:
-            # finufft 2.6 refuses a tolerance below what the transform's
-            # condition allows ("check_sigma error: tol=1e-14 is below
-            # cond#-limited achievable error 1.4e-14" on planet's default
-            # fit), where 2.5 warned and did its best.
-            if _TOO_SMALL not in str(error) or eps * 10 > _LARGEST_EPS:
-                raise
-            eps *= 10
+    ``eps``, or where finufft cannot reach it on these points, at the best
+    it can."""
+    # finufft 2.6 refuses a tolerance below what a transform's condition
+    # allows, and prints "check_sigma error: tol=1e-14 is below cond#-limited
+    # achievable error 1.4e-14" on the user's stderr (planet's default fit,
+    # the DEM's), unless allowed; allowed, it gives its best accuracy
+    # silently, as 2.5 did.
+    plan = finufft.Plan(
+        3,
+        len(sources),
+        n_trans=n_trans,
+        eps=eps,
+        isign=1,
+        nthreads=n_threads,
+        upsampfac=_UPSAMPLING,
+        allow_tol_too_small=1,
+    )
+    _set_points(plan, sources, targets)
+    return plan
 
 
 def _set_points(plan, sources, targets):

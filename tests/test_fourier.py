@@ -236,37 +236,19 @@ def test_huge_space_bandwidth_product_means_direct_and_is_refused():
         )
 
 
-class _FussyPlan:
-    """A stand-in for finufft.Plan that, as finufft 2.6 does, refuses a
-    tolerance below what its points allow (here 1e-13), at setpts."""
+def test_a_tolerance_finufft_cannot_reach_gives_its_best_silently(capfd):
+    # 1e-14 is below what a transform of this extent (points over 6, frequencies
+    # over 3000 along each axis) can reach: finufft 2.6 refused it and printed
+    # "check_sigma error: ..." on stderr.
+    rng = np.random.default_rng(0)
+    points = [np.ascontiguousarray(rng.uniform(-3, 3, 500)) for _ in range(2)]
+    frequencies = [np.ascontiguousarray(rng.uniform(-1500, 1500, 50)) for _ in range(2)]
+    strengths = rng.normal(size=500) + 0j
+    import finufft
 
-    made = []
-
-    def __init__(self, kind, dim, *, eps, **options):
-        self.eps = eps
-        _FussyPlan.made.append(eps)
-
-    def setpts(self, **points):
-        if self.eps < _FussyPlan.floor:
-            raise RuntimeError("FINUFFT eps tolerance too small to achieve")
-
-
-def test_a_plan_takes_a_larger_tolerance_where_finufft_refuses_one():
-    fussy = type("finufft", (), {"Plan": _FussyPlan})
-    points = [np.zeros(3)] * 2
-    _FussyPlan.made, _FussyPlan.floor = [], 1e-13
-    plan = _fourier.plan_transform(fussy, points, points, 1, 1e-14, 1)
-    assert plan.eps == pytest.approx(1e-13) and len(_FussyPlan.made) == 2
-    # Not past 1e-12, and another error is not retried.
-    _FussyPlan.made, _FussyPlan.floor = [], 1e-10
-    with pytest.raises(RuntimeError, match="too small"):
-        _fourier.plan_transform(fussy, points, points, 1, 1e-14, 1)
-    assert len(_FussyPlan.made) == 3
-    failing = type("finufft", (), {"Plan": _FailingPlan})
-    with pytest.raises(RuntimeError, match="malloc"):
-        _fourier.plan_transform(failing, points, points, 1, 1e-14, 1)
-
-
-class _FailingPlan(_FussyPlan):
-    def setpts(self, **points):
-        raise RuntimeError("FINUFFT general malloc failure")
+    plan = _fourier.plan_transform(finufft, points, frequencies, 1, 1e-14, 1)
+    transformed = plan.execute(strengths)
+    phases = np.outer(frequencies[0], points[0]) + np.outer(frequencies[1], points[1])
+    direct = np.exp(1j * phases) @ strengths
+    assert np.abs(transformed - direct).max() < 1e-9 * np.abs(strengths).sum()
+    assert capfd.readouterr().err == ""

@@ -323,14 +323,22 @@ class RMRBase:
         )
 
     def _weight_scale_for(
-        self, data, params, fit_intercept, *, search=True, fits_served=1.0
+        self,
+        data,
+        params,
+        fit_intercept,
+        *,
+        search=True,
+        fits_served=1.0,
+        step="choosing the weight scale",
     ):
         """The weight scale to fit with: the parameter's value; for "auto",
         the search over scales scored from the data's own statistics, or the
         rule alone, at least 1 (``search=False``, for SGD, which keeps no
         statistics, and whose steps cannot resolve the nearly constant
         features of smaller scales). A search that serves several fits of
-        this size (``fits_served``) may cost as much more."""
+        this size (``fits_served``) may cost as much more; it reports itself
+        as ``step``."""
         blocks = mapping_blocks(params["n_components"], params["weight_scale"])
         if len(blocks) > 1:
             return tuple(scale for _, scale in blocks)
@@ -401,7 +409,7 @@ class RMRBase:
             )
             return value
 
-        report_step("choosing the weight scale")
+        report_step(step)
         best, _ = search_scale(
             score, plan.start, plan.ceiling, n_threads=blas_threads()
         )

@@ -18,7 +18,7 @@ import time
 from contextlib import contextmanager
 from contextvars import ContextVar
 
-__all__ = ["progress", "report_step"]
+__all__ = ["progress", "report_step", "steps_hidden"]
 
 _reporter = ContextVar("rmr_sklearn_steps", default=None)
 
@@ -94,3 +94,14 @@ def report_step(text):
     reporter = _reporter.get()
     if reporter is not None:
         reporter(text)
+
+
+@contextmanager
+def steps_hidden():
+    """Report no step inside: the parts of a step reported as one (a tiled
+    model's tiles, each a fit of its own, inside "fitting N tiles")."""
+    token = _reporter.set(None)
+    try:
+        yield
+    finally:
+        _reporter.reset(token)

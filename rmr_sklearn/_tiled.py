@@ -89,6 +89,15 @@ _PROBE_TILES = 3
 _MAX_TILED_COLUMNS = 3
 
 
+def _tiles_step(n_built, n_continued):
+    """The progress step of a batch's tiles: those fitted, those continued."""
+    built = f"fitting {n_built} tiles" if n_built else ""
+    if not n_continued:
+        return built
+    continued = f"adding the batch to {n_continued} {'more' if n_built else 'tiles'}"
+    return f"{built}, {continued}" if n_built else continued
+
+
 class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
     """Random Mapping Regression on overlapping tiles, blended without seams.
 
@@ -480,7 +489,7 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
             )
         fullest = sorted(builds, key=lambda build: -build.tile.n_rows)[:_PROBE_TILES]
         scales, full = [], False
-        for build in fullest:
+        for number, build in enumerate(fullest, start=1):
             params = self._tile_parameters(estimator, build.tile, build.seed)
             if params is None:
                 continue
@@ -491,6 +500,8 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
                     params,
                     estimator.fit_intercept,
                     fits_served=len(builds),
+                    step=f"choosing the weight scale on the fullest tiles "
+                    f"({number} of {len(fullest)})",
                 )
             )
         if not scales:
@@ -597,7 +608,7 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
                 )
             )
         weight_scale = self._shared_scale(estimator, builds)
-        report_step(f"fitting {len(builds)} tiles, adding to {len(continuing)}")
+        report_step(_tiles_step(len(builds), len(continuing)))
         plans = self._in_parallel(
             self._plan_tile,
             [(estimator, build, weight_scale) for build in builds],
@@ -621,7 +632,12 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         models = self._in_parallel(
             self._tile_model,
             [
-                (estimator, plan, batch_stats.get(plan.build.tile.index), single_target)
+                (
+                    estimator,
+                    plan,
+                    batch_stats.get(plan.build.tile.index),
+                    single_target,
+                )
                 for plan in plans
                 if plan is not None
             ],

@@ -23,6 +23,7 @@ from rmr_sklearn._engine import sufficient_stats
 from rmr_sklearn._hole_fill import cell_sums, held_out_hole_fills
 from rmr_sklearn._mapping import feature_map_of
 from rmr_sklearn._parallel import map_in_threads, single_threaded_blas, thread_count
+from rmr_sklearn._progress import steps_hidden
 from rmr_sklearn._tile_rows import weighted_tile_rows
 
 __all__ = ["BlendsTiles"]
@@ -41,7 +42,9 @@ class BlendsTiles(PredictsRows):
         # instead of 44 s), so
         # BLAS has one thread even when the tiles run one after another.
         n_threads = thread_count(self.n_jobs, len(arguments))
-        with single_threaded_blas():
+        # The tiles' own steps are parts of the one that runs them, on worker
+        # threads (which see no progress context) or not.
+        with single_threaded_blas(), steps_hidden():
             return map_in_threads(lambda args: function(*args), arguments, n_threads)
 
     # -- what prediction needs (PredictsRows) -------------------------------

@@ -4,7 +4,7 @@ import io
 
 import numpy as np
 
-from rmr_sklearn import BaggedRMR, RMRegressor, progress
+from rmr_sklearn import BaggedRMR, RMRegressor, TiledRMR, progress
 
 
 def _data(n=600):
@@ -35,6 +35,27 @@ def test_a_default_fit_reports_each_step_in_order():
     with progress(lines.append):
         RMRegressor(n_components=20, weight_scale=2.0, random_state=0).fit(X, y)
     assert _steps(lines)[-2:] == ["choosing the penalty and solving", "done"]
+
+
+def test_a_tiled_fit_says_which_search_and_which_tiles():
+    X, y = _data(2000)
+    tiled = TiledRMR(RMRegressor(n_components=40), tile_size=0.5, random_state=0)
+    lines = []
+    with progress(lines.append):
+        tiled.fit(X[:1000], y[:1000])
+    assert _steps(lines) == [
+        "choosing the weight scale on the fullest tiles (1 of 3)",
+        "choosing the weight scale on the fullest tiles (2 of 3)",
+        "choosing the weight scale on the fullest tiles (3 of 3)",
+        "fitting 4 tiles",
+        "done",
+    ]
+    lines = []
+    with progress(lines.append):
+        tiled.partial_fit(X[1000:], y[1000:])
+    # The scale is fixed by the first batch; its tiles are full and continue.
+    # The tiles' own fits report nothing: they are the one step.
+    assert _steps(lines) == ["adding the batch to 4 tiles", "done"]
 
 
 def test_nothing_is_reported_outside_the_context(capsys):

@@ -3,6 +3,7 @@ import os
 import pickle
 import stat
 import sys
+import zipfile
 
 import numpy as np
 import pytest
@@ -522,7 +523,8 @@ def _fail_half_way(*args, **kwargs):
         with open(file, "wb") as f:
             f.write(b"half")
     else:
-        file.write(b"half" if "b" in file.mode else "half")
+        # A file's mode says text or bytes; a buffer (BytesIO) takes bytes.
+        file.write(b"half" if "b" in getattr(file, "mode", "b") else "half")
     raise OSError(errno.ENOSPC, "No space left on device")
 
 
@@ -633,6 +635,19 @@ def test_a_failed_skops_save_keeps_the_old_file(tmp_path, monkeypatch):
         save_model(_small_model(), path)
     assert path.read_bytes() == saved
     assert os.listdir(tmp_path) == ["m.skops"]
+
+
+def test_a_skops_files_schema_is_compressed(tmp_path):
+    pytest.importorskip("skops")
+    path = tmp_path / "m.skops"
+    save_model(_small_model(), path)
+    with zipfile.ZipFile(path) as archive:
+        infos = {info.filename: info for info in archive.infolist()}
+    schema = infos.pop("schema.json")
+    assert schema.compress_type == zipfile.ZIP_DEFLATED
+    assert schema.compress_size < schema.file_size / 3
+    # The arrays, floats that hardly compress, are stored as they are.
+    assert {info.compress_type for info in infos.values()} == {zipfile.ZIP_STORED}
 
 
 def _estimators():

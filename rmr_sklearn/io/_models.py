@@ -1,8 +1,10 @@
 """Model files: skops' format, which loads without running code, and pickles."""
 
 import functools
+import io
 import os
 import pickle
+import zipfile
 from pathlib import Path
 
 from rmr_sklearn._registry import model_classes, type_name
@@ -59,7 +61,7 @@ def save_model(model, path):
     True
     """
     if dispatch(path, _MODEL_FORMATS, "model file") == "skops":
-        dump = _skops_io("save_model").dump
+        dump = _dump_skops
     else:
         dump = functools.partial(pickle.dump, protocol=pickle.HIGHEST_PROTOCOL)
     with atomic_write(path) as f:
@@ -136,6 +138,21 @@ def load_model(path):
             "(a scikit-learn estimator)."
         )
     return model
+
+
+def _dump_skops(model, file):
+    """skops' file of ``model``, its JSON schema deflated: skops describes
+    every object there, 2.4 of the 3.7 MiB of a tiled DEM model (66 tiles)
+    stored as is, 1.3 MiB in all deflated (its pickle: 1.26 MiB). The arrays
+    stay stored: floats hardly compress (a model's 30.7 MiB of statistics,
+    4% smaller for 0.8 s more)."""
+    stored = io.BytesIO()
+    _skops_io("save_model").dump(model, stored)
+    with zipfile.ZipFile(stored) as source, zipfile.ZipFile(file, "w") as target:
+        for entry in source.infolist():
+            text = entry.filename.endswith(".json")
+            method = zipfile.ZIP_DEFLATED if text else zipfile.ZIP_STORED
+            target.writestr(entry.filename, source.read(entry), compress_type=method)
 
 
 def _skops_io(caller):

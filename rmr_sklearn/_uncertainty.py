@@ -115,6 +115,15 @@ class CalibratesPredictions:
     def _fills_holes(self):
         return False
 
+    @property
+    def is_calibrated(self):
+        """Whether :meth:`calibrate` has calibrated the current fit: the std
+        of ``predict(return_std=True)`` and ``predict_grid`` is then the
+        calibrated one and :meth:`predict_interval` works; else the std is
+        the posterior's, which does not grow in holes."""
+        check_is_fitted(self)
+        return self._uncertainty_calibration() is not None
+
     def calibrate(self, X, y, sample_weight=None):
         """Calibrate the predictive std and the intervals out of sample.
 
@@ -463,6 +472,12 @@ class DelegatesCalibration:
     """``calibrate`` and ``predict_interval`` of a meta-estimator, delegated
     to its fitted estimator (see
     :class:`~rmr_sklearn._base.DelegatesToFitted`)."""
+
+    @property
+    def is_calibrated(self):
+        """Whether the fitted model is calibrated (see
+        :attr:`RMRegressor.is_calibrated`)."""
+        return self._fitted_estimator().is_calibrated
 
     def calibrate(self, X, y, sample_weight=None):
         """Calibrate the fitted model's std and intervals out of sample (see

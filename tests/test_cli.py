@@ -129,6 +129,7 @@ def test_info(fitted, capsys):
         "domain_:",
         "training points:     2000 from",
         "statistics:          kept",
+        "std:                 the posterior's, not calibrated",
         "skops",
         "KiB",
     ):
@@ -168,6 +169,8 @@ def test_predict_writes_predictions_and_std(fitted, tmp_path, capsys, suffix):
         capsys, "predict", models["full.skops"], points, "-o", out_path, "--std"
     )
     assert status == 0 and "RMSE:" in out
+    # It says what the std is: without --calibrate, blind in holes.
+    assert "std:          the posterior's, not calibrated" in out
     model = load_model(models["full.skops"])
     cloud = read_points(points)
     mean, std = model.predict(cloud.X, return_std=True)
@@ -265,6 +268,9 @@ def test_grid_calibrated_std_and_interval_bounds(fitted, tmp_path, capsys):
     argv = ["grid", model, "--spacing", 50, "-o", tmp_path / "g.npy"]
     status, out, _ = _run(capsys, *argv, "--std", "--interval", 0.9)
     assert status == 0 and "g_lower.npy" in out and "g_upper.npy" in out
+    assert "std:          calibrated out of sample" in out
+    status, out, _ = _run(capsys, "info", model)
+    assert "std:                 calibrated out of sample" in out
     grid, std = np.load(tmp_path / "g.npy"), np.load(tmp_path / "g_std.npy")
     lower, upper = np.load(tmp_path / "g_lower.npy"), np.load(tmp_path / "g_upper.npy")
     assert np.all(lower < grid) and np.all(grid < upper)

@@ -96,11 +96,13 @@ def test_a_new_fit_forgets_compact_and_pickle_keep(holed, calibrated):
     np.testing.assert_array_equal(
         model.predict_interval(X_hole)[0], calibrated.predict_interval(X_hole)[0]
     )
+    assert model.is_calibrated
     model.fit(X, y)
+    assert not model.is_calibrated
     with pytest.raises(ValueError, match="not calibrated"):
         model.predict_interval(X_hole)
     model.calibrate(X, y).compact()
-    assert model._uncertainty_calibration() is not None
+    assert model.is_calibrated
     # The calibrated std multiplies the posterior's, which compact dropped.
     with pytest.raises(ValueError, match="compact"):
         model.predict_interval(X_hole)
@@ -133,7 +135,10 @@ def test_bagged_calibrates(holed, combine):
 def test_cv_calibrates_its_best_estimator(holed):
     X, y, X_hole, _ = holed
     search = RMRegressorCV(n_components=[40, 80], alphas=[1.0], weight_scales=[6.0])
-    search.set_params(random_state=0).fit(X, y).calibrate(X, y)
+    search.set_params(random_state=0).fit(X, y)
+    assert not search.is_calibrated
+    search.calibrate(X, y)
+    assert search.is_calibrated and search.best_estimator_.is_calibrated
     lower, upper = search.predict_interval(X_hole)
     np.testing.assert_array_equal(
         (lower, upper), search.best_estimator_.predict_interval(X_hole)

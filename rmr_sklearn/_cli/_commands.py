@@ -23,6 +23,7 @@ from rmr_sklearn._cli._steps import (
     read,
     regressor,
     set_threads,
+    std_kind,
 )
 from rmr_sklearn.io import save_model, short_crs, write_npy
 from rmr_sklearn.io._safe import atomic_write
@@ -130,6 +131,7 @@ def _predict(args):
     ]
     if args.std:
         rows.append(("mean std", f"{float(np.mean(z_std)):.4g}"))
+        rows.append(("std", std_kind(model)))
     rows.append(("written", f"{args.output} ({' '.join(names)})"))
     print_table(rows)
 
@@ -194,6 +196,7 @@ def _info(args):
             ("training points", training),
             ("crs", short_crs(source.get("crs")) or "unknown"),
             ("statistics", kept),
+            ("std", "none (no statistics)" if stats is None else std_kind(model)),
         ]
     )
 
@@ -250,6 +253,7 @@ def _tiled_info(args, model):
             ),
             ("training points", str(source.get("n_points", "unknown"))),
             ("crs", short_crs(source.get("crs")) or "unknown"),
+            ("std", "none (compact)" if is_compact(model) else std_kind(model)),
         ]
     )
 

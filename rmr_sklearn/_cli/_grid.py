@@ -17,6 +17,7 @@ from rmr_sklearn._cli._steps import (
     check_suffix,
     load,
     set_threads,
+    std_kind,
 )
 from rmr_sklearn._domain import COVERAGE_CELLS, OutsideDomainWarning
 from rmr_sklearn.io import short_crs, write_grid
@@ -211,6 +212,7 @@ def grid_command(args):
     ]
     if args.std:
         rows.append(("std time", f"{std_seconds:.2f} s"))
+        rows.append(("std", std_kind(model)))
     if mask_distance is None:
         rows.append(("masked", "none (--mask-distance none)"))
     else:

@@ -197,6 +197,16 @@ def check_std(model, path):
         )
 
 
+def std_kind(model):
+    """What the std of ``model`` is, for the summaries of --std and info."""
+    if getattr(model, "is_calibrated", False):
+        return "calibrated out of sample (rmr fit --calibrate)"
+    return (
+        "the posterior's, not calibrated: it does not grow in holes "
+        "(rmr fit --calibrate calibrates it)"
+    )
+
+
 def set_threads(model, n_jobs):
     if "n_jobs" in model.get_params():
         model.set_params(n_jobs=n_jobs)

@@ -68,8 +68,8 @@ MAX_SCORES = 2000
 # Away from the data the errors of a hole move together: the far std is that
 # of this quantile, over the held-out blocks of at least MIN_BLOCK_ROWS far
 # rows, of each block's mean squared score; the far interval's quantile is
-# at least the conformal quantile, over those blocks, of each block's own
-# (kept at BLOCK_LEVELS), so that a new hole like them is covered.
+# at least the largest, over those blocks, of each block's own (kept at
+# BLOCK_LEVELS), so that a new hole as hard as the hardest is covered.
 BLOCK_SHARE = 0.75
 MIN_BLOCK_ROWS = 10
 BLOCK_LEVELS = np.linspace(0.5, 0.99, 50)
@@ -339,7 +339,7 @@ class UncertaintyCalibration:
     field_cell : float
     block_quantiles : ndarray of shape (n_blocks, len(BLOCK_LEVELS), T) or None
         Each held-out block's quantiles of its far rows' scores; the far
-        class's quantile is at least their conformal quantile (see
+        class's quantile is at least the largest of them (see
         :meth:`quantile`).
     hole_near : float or None
         The distances it was fitted on are :func:`hole_scaled` beyond this
@@ -459,11 +459,14 @@ class UncertaintyCalibration:
         """The conformal quantile of each class at ``coverage``, (2, T): the
         ``ceil((n + 1) coverage)``-th smallest score of the class (its
         largest when that is beyond n); for the far class at least the
-        same conformal quantile over the held-out blocks of each block's
-        own quantile at ``coverage``: the ``ceil((B + 1) coverage)``-th
-        smallest of B, so that a new hole like the blocks is covered at
-        ``coverage`` with that probability (a hole's errors move together:
-        its rows are not exchangeable with other holes' rows)."""
+        largest, over the held-out blocks, of each block's own quantile at
+        ``coverage``. A hole's errors move together (its rows are not
+        exchangeable with other holes' rows), and a hole larger than the
+        blocks is harder than they are: the conformal quantile over blocks
+        (the ``ceil((B + 1) coverage)``-th of B), which covers a hole like
+        the blocks, left the 90% interval covering 70% of the DEM's 4.2 km
+        hole and 77.6% of a synthetic terrain's 160 m hole (TiledRMR); the
+        hardest block's covered 85.1% and 99.8% (bench_uncertainty.py)."""
         quantiles = []
         for sorted_scores, n in zip(self.scores, self.n_scores, strict=True):
             quantiles.append(_conformal_quantile(sorted_scores, n, coverage))
@@ -478,11 +481,7 @@ class UncertaintyCalibration:
                     for block in self.block_quantiles
                 ]
             )
-            per_block = np.sort(per_block, axis=0)
-            quantiles[1] = np.maximum(
-                quantiles[1],
-                _conformal_quantile(per_block, len(per_block), coverage),
-            )
+            quantiles[1] = np.maximum(quantiles[1], per_block.max(axis=0))
         return quantiles
 
     def half_width(self, std, distance, coverage):

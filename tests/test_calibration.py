@@ -172,12 +172,12 @@ def test_heavy_tails_widen_the_conformal_quantile():
     assert np.mean(np.abs(residuals) <= half) == pytest.approx(0.9, abs=0.02)
 
 
-def test_far_interval_covers_holes_like_the_held_out_blocks():
+def test_far_interval_covers_holes_as_hard_as_the_hardest_block():
     # Far from the data the errors of one block move together (each block
-    # its own scale): the far quantile is the conformal one over blocks, so
-    # that at least 90% of the held-out blocks have 90% of their rows
-    # covered at coverage 0.9 (a quantile pooled over rows, or a fixed
-    # quantile over blocks, leaves the worse blocks uncovered).
+    # its own scale): the far quantile is the hardest block's, so that every
+    # held-out block has 90% of its rows covered at coverage 0.9 (a quantile
+    # pooled over rows, or the conformal one over blocks, leaves the worse
+    # blocks uncovered).
     rng = np.random.RandomState(0)
     n_blocks, per_block = 40, 100
     block = np.repeat(np.arange(n_blocks), per_block)
@@ -191,7 +191,7 @@ def test_far_interval_covers_holes_like_the_held_out_blocks():
     std = calibration.std(np.ones((n, 1)), distance)
     covered = np.abs(residuals) <= calibration.half_width(std, distance, 0.9)
     per_block_coverage = np.bincount(block, covered[:, 0]) / per_block
-    assert np.mean(per_block_coverage >= 0.9) >= 0.9
+    assert np.all(per_block_coverage >= 0.9)
     assert np.mean(covered) < 0.995
 
 

@@ -632,12 +632,7 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         models = self._in_parallel(
             self._tile_model,
             [
-                (
-                    estimator,
-                    plan,
-                    batch_stats.get(plan.build.tile.index),
-                    single_target,
-                )
+                (estimator, plan, batch_stats.get(plan.build.tile.index), single_target)
                 for plan in plans
                 if plan is not None
             ],

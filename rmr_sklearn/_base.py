@@ -32,7 +32,12 @@ from rmr_sklearn._choosing.penalty import (
     chooses_by_gcv,
     penalty_rows,
 )
-from rmr_sklearn._choosing.weight_scale import plan_search, rule_scale, search_scale
+from rmr_sklearn._choosing.weight_scale import (
+    neighbour_score,
+    plan_search,
+    rule_scale,
+    search_scale,
+)
 from rmr_sklearn._compat import (
     ALL_ZERO_WEIGHTS,
     Interval,
@@ -409,9 +414,20 @@ class RMRBase:
             )
             return value
 
+        @functools.cache
+        def neighbours():
+            standardised = (X - data.x_mean) / _standardising_scale(data, params)
+            return neighbour_score(
+                standardised, Y, sample_weight, mapping_seed(params["random_state"])
+            )
+
         report_step(step)
         best, _ = search_scale(
-            score, plan.start, plan.ceiling, n_threads=blas_threads()
+            score,
+            plan.start,
+            plan.ceiling,
+            n_threads=blas_threads(),
+            missing_detail=lambda value: value > neighbours(),
         )
         scale = best * plan.rescale
         transferred = penalties[best] * n_components / plan.n_components

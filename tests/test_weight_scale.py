@@ -5,6 +5,7 @@ import pytest
 
 from rmr_sklearn import RMRegressor
 from rmr_sklearn._choosing.weight_scale import (
+    neighbour_score,
     plan_search,
     rule_scale,
     scale_ceiling,
@@ -33,6 +34,55 @@ def test_search_scale_walks_to_the_minimum_on_a_sqrt2_grid(start):
 def test_search_scale_stops_on_a_plateau():
     best, tried = search_scale(lambda s, _: 1.0, 3.0)
     assert best == 3.0 and len(tried) == 3
+
+
+def _plateau_then_detail(scale, _):
+    """A score flat up to 20, where finer detail comes in, best near 32."""
+    return 1.0 if scale < 20 else 0.1 + abs(np.log2(scale / 32.0))
+
+
+def test_search_scale_looks_past_a_plateau_while_detail_is_missing():
+    # Without the hint the walk stops on the plateau, where it started.
+    best, tried = search_scale(_plateau_then_detail, 4.0)
+    assert best == 4.0 and len(tried) == 3
+    best, tried = search_scale(
+        _plateau_then_detail, 4.0, missing_detail=lambda score: score > 0.5
+    )
+    assert best == pytest.approx(32.0, rel=0.42)
+    # Not past the ceiling, and not once the detail is found.
+    best, tried = search_scale(
+        _plateau_then_detail, 4.0, 15.0, missing_detail=lambda score: score > 0.5
+    )
+    assert best == 4.0 and max(tried) <= 15.0
+    best, tried = search_scale(
+        lambda s, _: (np.log2(s) - 3.0) ** 2 + 1.0,
+        8.0,
+        missing_detail=lambda score: score > 0.5,
+    )
+    # Missing detail (every score > 0.5) sends it twice past 8, to 8 x 2.8
+    # and 8 x 8, both worse: no more.
+    assert best == 8.0 and max(tried) == pytest.approx(64.0)
+    assert len(tried) == 3 + 2
+
+
+def test_neighbour_score_is_the_nearest_rows_error_over_the_variance():
+    rng = np.random.RandomState(0)
+    X = rng.uniform(size=(4000, 2))
+    signal, noise = np.sin(3 * X[:, 0]), 0.1
+    Y = (signal + noise * rng.normal(size=4000))[:, None]
+    weights = np.ones(4000)
+    # The nearest row's error is about the noise twice (the signal varies
+    # little over the spacing), over the targets' variance.
+    expected = 2 * noise**2 / Y.var()
+    assert neighbour_score(X, Y, weights) == pytest.approx(expected, rel=0.2)
+    # An exact copy of every row is its nearest: no error at all.
+    copies = neighbour_score(
+        np.repeat(X, 2, axis=0), np.repeat(Y, 2, axis=0), np.ones(8000)
+    )
+    assert copies == 0.0
+    # Rows of no weight are left out.
+    weights[::2] = 0.0
+    assert neighbour_score(X, Y, weights) == pytest.approx(expected, rel=0.2)
 
 
 def test_search_scale_never_scores_above_its_ceiling():
@@ -86,6 +136,30 @@ def test_small_data_is_searched_with_as_many_features_as_rows():
     plan = _plan(1999)
     assert 500 < plan.n_samples == plan.n_components < 999
     assert plan.rescale == pytest.approx((1999 / plan.n_samples) ** 0.5)
+
+
+def test_in_1d_the_searched_scale_grows_as_the_square_root():
+    # The best scales of smooth 1-d signals did not grow with the rows, a
+    # random walk's as about their square root (bench_series.py).
+    plan = _plan(5000, n_features=1)
+    assert plan.rescale == pytest.approx(
+        (2000 / min(plan.n_samples, plan.n_components)) ** 0.5
+    )
+    assert plan.rescale > 1
+
+
+def test_auto_scale_finds_the_finer_sine_of_a_1d_series():
+    # sin(x) + 0.3 sin(5x): the walk stopped on the plateau below the scale
+    # that reaches the second sine (test RMSE 0.22 against 0.022 at the best
+    # fixed scale, benchmarks/bench_series.py).
+    rng = np.random.RandomState(0)
+    x = rng.uniform(0, 100, 1000)
+    y = np.sin(x) + 0.3 * np.sin(5 * x) + 0.05 * rng.normal(size=1000)
+    x_test = np.linspace(0, 100, 3000)
+    truth = np.sin(x_test) + 0.3 * np.sin(5 * x_test)
+    model = RMRegressor(random_state=0).fit(x[:, None], y)
+    rmse = np.sqrt(np.mean((model.predict(x_test[:, None]) - truth) ** 2))
+    assert rmse < 0.06
 
 
 def test_large_data_is_searched_on_a_share_scaled_back_up():

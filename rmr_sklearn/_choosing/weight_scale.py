@@ -21,6 +21,7 @@ of the problem it scores.
 from dataclasses import dataclass
 
 import numpy as np
+from sklearn.neighbors import NearestNeighbors
 
 from rmr_sklearn._choosing.costs import (
     EIGH_COST,
@@ -33,6 +34,7 @@ from rmr_sklearn._parallel import map_in_threads
 
 __all__ = [
     "SearchPlan",
+    "neighbour_score",
     "plan_search",
     "rule_scale",
     "scale_ceiling",
@@ -46,6 +48,11 @@ __all__ = [
 _SCALE_STEP = np.sqrt(2.0)
 _MAX_STEPS = 24
 _IMPROVEMENT = 1e-2
+# Above a plateau the search looks this many steps on (a factor 2.8), at
+# most _FAR_LOOKS times in a row without finding a better scale (a plateau of
+# up to a factor 8), while the model misses detail (see search_scale).
+_FAR_STEPS = 3
+_FAR_LOOKS = 2
 
 # The starting point of the scale search, s = c * n**(2a / max(d, 2)) * 2 / d,
 # capped at cap * M**(1/d). In d = 2 it is c * n**a, fitted to the best scales
@@ -99,7 +106,7 @@ def scale_ceiling(n_components, distribution, standardised_range):
     return _CEILING * n_components ** (1.0 / d) * _UNIFORM_RANGE / typical
 
 
-def search_scale(score, start, ceiling=None, n_threads=1):
+def search_scale(score, start, ceiling=None, n_threads=1, missing_detail=None):
     """The weight scale, on a grid sqrt(2) apart through ``start``, that
     minimises ``score(scale, neighbour)``: ``start`` and its neighbours, then
     steps in the direction that improves until one does not, never above
@@ -115,6 +122,16 @@ def search_scale(score, start, ceiling=None, n_threads=1):
     next are scored together on that many threads (``score`` must be
     thread-safe; the scales of one batch do not see each other); the walk
     and its result are those of one thread, a few scales more are scored.
+
+    A walk stops on a plateau, and a signal whose finer detail only a
+    higher scale's features reach has one below that scale: a 1-d series
+    of two sines, the second 3 to 7.3 times the frequency of the first, lost
+    the second (test RMSE 9.8 to 23.5 times the best fixed scale's,
+    ``benchmarks/bench_series.py``), the scores flat over the steps
+    between. So while ``missing_detail(score)`` says the best scale's model
+    misses detail the data resolve, the scale ``_FAR_STEPS`` steps above
+    the last one looked at is scored too (up to ``_FAR_LOOKS`` in a row,
+    and the ceiling), and the walk goes on from the first that is better.
 
     Returns
     -------
@@ -147,25 +164,83 @@ def search_scale(score, start, ceiling=None, n_threads=1):
             tried.update(zip((scale for scale, _ in batch), values, strict=True))
         return tried[scale_at(k)]
 
-    best_k = 0
-    at(0, 1, -1)
-    for direction in (1, -1):
-        k = 0
-        while abs(k) < _MAX_STEPS:
-            k += direction
-            ahead = [k + step * direction for step in range(1, n_threads)]
-            if at(k, *ahead) < at(best_k) * (1 - _IMPROVEMENT) or (
-                at(k) < at(best_k) and not np.isfinite(at(best_k))
-            ):
-                best_k = k
-            else:
+    def better(k, than):
+        return at(k) < at(than) * (1 - _IMPROVEMENT) or (
+            at(k) < at(than) and not np.isfinite(at(than))
+        )
+
+    def walk(origin):
+        best_k = origin
+        for direction in (1, -1):
+            k = origin
+            while abs(k) < _MAX_STEPS:
+                k += direction
+                at(k, *[k + step * direction for step in range(1, n_threads)])
+                if better(k, best_k):
+                    best_k = k
+                else:
+                    break
+            if best_k != origin:
                 break
-        if best_k != 0:
-            break
+        return best_k
+
+    at(0, 1, -1)
+    best_k = walk(0)
+    far, looks = best_k + _FAR_STEPS, 0
+    while (
+        missing_detail is not None
+        and looks < _FAR_LOOKS
+        and far < _MAX_STEPS
+        and allowed(far)
+        and missing_detail(at(best_k))
+    ):
+        if better(far, best_k):
+            best_k, looks = walk(far), 0
+            far = best_k
+        else:
+            looks += 1
+        far += _FAR_STEPS
     if not np.isfinite(at(best_k + 1)) and np.isfinite(at(best_k + 0.5)):
         if at(best_k + 0.5) < at(best_k) * (1 - _IMPROVEMENT):
             best_k += 0.5
     return float(start * _SCALE_STEP**best_k), tried
+
+
+# Rows whose nearest neighbour predicts them in neighbour_score, at most.
+_NEIGHBOUR_ROWS = 500
+
+
+def neighbour_score(X, Y, sample_weight, seed=0):
+    """The score of predicting each row by its nearest other row, on the
+    scale of the search's scores (held-out squared error over the targets'
+    weighted variance, mean over targets), from at most
+    ``_NEIGHBOUR_ROWS`` seeded rows of positive weight: a model that
+    predicts held-out rows worse than that misses detail the data resolve
+    (see :func:`search_scale`).
+
+    Parameters
+    ----------
+    X : ndarray of shape (n_samples, n_features)
+        Coordinates, standardised as the mapping standardises them.
+    Y : ndarray of shape (n_samples, n_targets)
+    sample_weight : ndarray of shape (n_samples,)
+    seed : int, default=0
+    """
+    keep = sample_weight > 0
+    X, Y, sample_weight = X[keep], Y[keep], sample_weight[keep]
+    if len(X) < 2:
+        return np.inf
+    rows = np.arange(len(X))
+    if len(rows) > _NEIGHBOUR_ROWS:
+        rng = np.random.RandomState(seed)
+        rows = np.sort(rng.choice(len(X), _NEIGHBOUR_ROWS, replace=False))
+    nearest = NearestNeighbors(n_neighbors=2).fit(X).kneighbors(X[rows])[1]
+    # A row's own index comes second where a copy of it is as near.
+    other = np.where(nearest[:, 0] == rows, nearest[:, 1], nearest[:, 0])
+    errors = np.average((Y[rows] - Y[other]) ** 2, axis=0, weights=sample_weight[rows])
+    centred = Y - np.average(Y, axis=0, weights=sample_weight)
+    totals = np.average(centred**2, axis=0, weights=sample_weight)
+    return float(np.mean(errors / np.where(totals > 0, totals, 1.0)))
 
 
 # Scales a search typically scores, and the share of the fit it may cost.
@@ -243,9 +318,13 @@ def plan_search(
     features alone down to 500. The cost of a scale's score counts a walk
     from its neighbour's penalty (see :func:`search_cost`). The best
     scale found is
-    scaled up by ``(min(n, M) / min(n', M'))**(1/d)``: the finest detail a
-    model resolves grows as min(n, M)**(1/d) in d dimensions (measured:
-    x sqrt(2) per doubling of M in 2-d terrain).
+    scaled up by ``(min(n, M) / min(n', M'))**(1/max(d, 2))``: the finest
+    detail a model resolves grows as min(n, M)**(1/d) in d >= 2 dimensions
+    (measured: x sqrt(2) per doubling of M in 2-d terrain); in 1-d, as the
+    rule's start, as sqrt (a random walk's best scale grew 2.8 times from
+    1,000 to 5,000 rows, that of a sine, two sines and a chirp not at all;
+    ``benchmarks/bench_series.py``, where the 1-d power overshot to 2.3
+    times the best RMSE).
     """
     fit = fit_cost(n_samples, n_components, pass_speedup)
     budget = _SEARCH_BUDGET * fits_served * fit
@@ -288,7 +367,8 @@ def plan_search(
         features = max(_MIN_ALONE_FEATURES, features // 2)
     share = rows / n_samples
     d = max(1, n_features)
-    rescale = (min(n_samples, n_components) / min(rows, features)) ** (1.0 / d)
+    growth = 1.0 / max(d, 2)
+    rescale = (min(n_samples, n_components) / min(rows, features)) ** growth
     ceiling = scale_ceiling(features, distribution, standardised_range)
     start = rule_scale(share * total_weight, d, features, distribution)
     if ceiling is not None:

@@ -1,4 +1,4 @@
-"""The automatic weight scale on 1-d signals, where it is known to fail.
+"""The automatic weight scale on 1-d signals.
 
 For each signal, sampled at ``n`` uniform points of [0, 100] with noise 0.05,
 ``RMRegressor()`` (M = 2000, "auto" scale and penalty) is scored by its RMSE
@@ -8,12 +8,12 @@ sqrt(2) apart from 10). The signals: one sine; two sines,
 ``sin(x) + 0.3 sin(k x)`` for k = 2, 3, 5 and 7.3; a chirp
 ``sin(0.002 x**2)``; and a random walk (a Brownian path, interpolated).
 
-Two faults show (docs/user_guide.rst, ``weight_scale="auto"``): the walk
-over scales stops on the plateau between the scale of the first sine and
-the one that reaches the second, and the rescaling of a smaller search's
-best scale by ``min(n, M) / min(n', M')`` (in 1-d) overshoots where the best
-scale does not grow with the rows (the smooth signals), though it does for
-the random walk.
+Two faults showed here (docs/benchmarks.rst): the walk over scales stopped
+on the plateau between the scale of the first sine and the one that reaches
+the second (now it looks past a plateau while its model misses detail), and
+the 1-d rescaling of a smaller search's best scale by
+``min(n, M) / min(n', M')`` overshot where the best scale does not grow with
+the rows (now by its square root).
 
     python benchmarks/bench_series.py [--rows 1000 5000]
 """

@@ -414,6 +414,8 @@ class RMRBase:
             )
             return value
 
+        # A model that predicts held-out rows worse than their nearest row
+        # does misses detail: the search then looks past its plateau.
         @functools.cache
         def neighbours():
             standardised = (X - data.x_mean) / _standardising_scale(data, params)

@@ -103,8 +103,10 @@ class RMRegressor(
         data (for large data on fewer features, or a random share of the rows
         and the same share of the features, the scale then rescaled to the
         whole), never above the scale where uniform weights can no longer fit
-        the data (about 0.85 ``n_components**(1/d)``); with
-        ``solver="sgd"``, which keeps no statistics, the rule alone.
+        the data (about 0.85 ``n_components**(1/d)``), and on past a plateau
+        where the model predicts held-out rows worse than their nearest row
+        does; with ``solver="sgd"``, which keeps no statistics, the rule
+        alone.
     weight_distribution : {"uniform", "normal", "student_t"}, default="uniform"
         Distribution of the random weights; see :class:`RandomMappingFeatures`.
     bias_distribution : {"phase", "scaled"}, default="phase"

@@ -5,7 +5,10 @@ search (:func:`search_scale`) moves from it on a grid sqrt(2) apart, each
 scale scored by the penalty criterion of :mod:`~rmr_sklearn._choosing.penalty`
 on the data's own rows. On large data it scores a smaller problem of the same
 kind (:func:`plan_search`): fewer features, or a share of the rows with that
-share of the features, and scales its choice up to the fit's size.
+share of the features, and scales its choice up to the fit's size. A walk
+stops on a plateau; where its best model misses detail the data resolve (it
+predicts held-out rows worse than their nearest row does,
+:func:`neighbour_score`), the search looks on past it.
 
 Uniform weights have a ceiling (:func:`scale_ceiling`): above about
 0.85 M**(1/d) on inputs spread over their standardised range, M frequencies

@@ -91,11 +91,11 @@ _MAX_TILED_COLUMNS = 3
 
 def _tiles_step(n_built, n_continued):
     """The progress step of a batch's tiles: those fitted, those continued."""
-    built = f"fitting {n_built} tiles" if n_built else ""
-    if not n_continued:
-        return built
-    continued = f"adding the batch to {n_continued} {'more' if n_built else 'tiles'}"
-    return f"{built}, {continued}" if n_built else continued
+    parts = [f"fitting {n_built} tiles"] if n_built else []
+    if n_continued:
+        more = "more" if n_built else "tiles"
+        parts.append(f"adding the batch to {n_continued} {more}")
+    return ", ".join(parts)
 
 
 class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):

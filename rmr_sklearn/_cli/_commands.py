@@ -253,7 +253,7 @@ def _tiled_info(args, model):
             ),
             ("training points", str(source.get("n_points", "unknown"))),
             ("crs", short_crs(source.get("crs")) or "unknown"),
-            ("std", "none (compact)" if is_compact(model) else std_kind(model)),
+            ("std", "none (no statistics)" if is_compact(model) else std_kind(model)),
         ]
     )
 

@@ -143,7 +143,7 @@ def load_model(path):
 def _dump_skops(model, file):
     """skops' file of ``model``, its JSON schema deflated: skops describes
     every object there, 2.4 of the 3.7 MiB of a tiled DEM model (66 tiles)
-    stored as is, 1.3 MiB in all deflated (its pickle: 1.26 MiB). The arrays
+    stored as is, 1.45 MiB with it deflated (its pickle: 1.26 MiB). The arrays
     stay stored: floats hardly compress (a model's 30.7 MiB of statistics,
     4% smaller for 0.8 s more)."""
     stored = io.BytesIO()
@@ -168,7 +168,6 @@ def _skops_io(caller):
 
 def _load_skops(path):
     import json
-    import zipfile
 
     sio = _skops_io("load_model")
     try:

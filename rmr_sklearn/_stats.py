@@ -15,7 +15,6 @@ import os
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
-from scipy.linalg import blas
 
 from rmr_sklearn._parallel import map_in_threads, thread_count
 
@@ -265,11 +264,20 @@ def _block_bounds(n_samples, batch_size, n_threads):
 
 
 class _Accumulator:
-    """Running sums of one thread: the Gram is updated in place by BLAS syrk
-    (``C <- SᵀS + C``, upper triangle), so a block adds no M x M temporary."""
+    """Running sums of one thread. A block's Gram ``SᵀS`` is numpy's (BLAS
+    syrk, into a scratch M x M matrix that each block reuses), then added:
+    numpy releases the GIL where scipy's BLAS wrappers hold it, so threads
+    sum blocks at once, and the features' own products are numpy's, so one
+    BLAS library runs the pass. Two copies of OpenBLAS (numpy's and
+    scipy's wheels each ship one) alternating with two threads each slowed
+    each other down: scipy's in-place syrk of each block made a fit of
+    20,000 rows and 1,000 features 1.3 times slower on two BLAS threads
+    than on one, and ``n_jobs=2`` no faster than one thread (see
+    ``benchmarks/bench_parallel.py``)."""
 
     def __init__(self, y_offset, s_offset):
         self.stats = SufficientStats.zeros(y_offset, s_offset)
+        self._block_gram = np.empty_like(self.stats.gram)
 
     def add(self, S, Y, sample_weight):
         stats = self.stats
@@ -291,21 +299,13 @@ class _Accumulator:
             S *= root_w
             Yc = Yc * root_w
         stats.n_samples += S.shape[0]
-        # stats.gram.T is Fortran-ordered: syrk writes into it without a copy.
-        blas.dsyrk(1.0, S.T, beta=1.0, c=stats.gram.T, trans=0, overwrite_c=1)
+        # numpy computes one triangle of SᵀS and mirrors it: exactly symmetric.
+        stats.gram += np.matmul(S.T, S, out=self._block_gram)
         stats.cross += S.T @ Yc
         stats.yy += np.einsum("ij,ij->j", Yc, Yc)
 
     def result(self):
-        """The statistics, the Gram's lower triangle mirrored to the upper (a
-        band of rows at a time: no M x M temporary)."""
-        gram = self.stats.gram
-        n, band = gram.shape[0], 128
-        for start in range(0, n, band):
-            stop = min(start + band, n)
-            diagonal = gram[start:stop, start:stop]
-            diagonal[...] = np.tril(diagonal) + np.tril(diagonal, -1).T
-            gram[start:stop, stop:] = gram[stop:, start:stop].T
+        """The statistics."""
         return self.stats
 
 
@@ -359,8 +359,9 @@ def accumulate_stats(
     check_gram_fits_memory(n_components)
     default_rows = block_rows(n_components, X.dtype.itemsize)
     rows = default_rows if batch_size is None else batch_size
-    # Per thread: an accumulator and a block with its float64 widening.
-    per_thread = gram_bytes(n_components) + rows * n_components * (X.dtype.itemsize + 8)
+    # Per thread: an accumulator, its block Gram, and a block with its float64
+    # widening.
+    per_thread = 2 * gram_bytes(n_components) + rows * n_components * (X.dtype.itemsize + 8)
     available = available_memory()
     n_threads = thread_count(
         n_jobs,

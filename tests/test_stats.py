@@ -223,13 +223,13 @@ def test_threads_are_capped_by_blocks_so_memory_does_not_grow_with_n_jobs(wide):
     assert many < 1.1 * one
 
 
-def test_blocks_add_to_the_gram_in_place(wide):
-    # Many small blocks: one M x M accumulator and a block's features, not an
-    # M x M product per block.
+def test_blocks_sum_in_memory_that_does_not_grow_with_the_blocks(wide):
+    # Many small blocks: an M x M accumulator, the block Gram every block
+    # reuses and a block's features, whatever the number of blocks.
     X, Y, mapping = wide
     gram = 1500**2 * 8
     peak = _peak_memory(lambda: summed(X, Y, mapping, batch_size=250))
-    assert peak < 1.6 * gram
+    assert peak < 2.6 * gram
     stats = summed(X, Y, mapping, batch_size=250)
     S = mapping(X)
     np.testing.assert_allclose(stats.gram, S.T @ S, rtol=1e-12, atol=1e-9)

@@ -140,14 +140,18 @@ def _cholesky_solve(gram, cross, alpha):
     """Solve ``(G + alpha I) beta = c``; None when the system is numerically
     singular (the factorisation fails, or its pivots span more than 1/eps)."""
     system = gram + alpha * np.eye(gram.shape[0])
+    # numpy's factorisation: it releases the GIL (tiles solve on threads at
+    # once) and runs in the BLAS that summed the statistics (see _stats): on
+    # two threads, after the pass, scipy's took 102 ms at M = 2000, numpy's
+    # 51 (on one thread 62 and 76).
     try:
-        factor = linalg.cho_factor(system, lower=False, check_finite=False)
-    except linalg.LinAlgError:
+        lower = np.linalg.cholesky(system)
+    except np.linalg.LinAlgError:
         return None
-    pivots = np.abs(np.diag(factor[0])) ** 2
+    pivots = np.diag(lower) ** 2
     if pivots.min() <= _null_space_cutoff(np.sort(pivots)):
         return None
-    return linalg.cho_solve(factor, cross, check_finite=False)
+    return linalg.cho_solve((lower, True), cross, check_finite=False)
 
 
 def solve_ridge(

@@ -387,6 +387,9 @@ class RMRBase:
             rng = np.random.RandomState(params["random_state"])
             rows = np.sort(rng.choice(n_samples, plan.n_samples, replace=False))
         X, Y, sample_weight = data.rows(rows)
+        # Small plans score by leave-one-out on materialised features, larger
+        # ones by a statistics pass and GCV.
+        leave_one_out = plan.n_samples <= CV_MAX_ROWS
         penalties = {}
 
         def score(scale, neighbour):
@@ -395,7 +398,7 @@ class RMRBase:
             )
             featurize = feature_map_of(mapping)
             stats = None
-            if plan.n_samples > CV_MAX_ROWS:
+            if not leave_one_out:
                 y_offset, s_offset = self._references(data, mapping)
                 (stats,) = sufficient_stats(
                     featurize,
@@ -428,7 +431,10 @@ class RMRBase:
             score,
             plan.start,
             plan.ceiling,
-            n_threads=blas_threads(),
+            # Leave-one-out scores on one thread: their factorisations are
+            # scipy's, which hold the GIL, and two threads made the search of a
+            # 2-d sine of 1,000 rows slower (0.17 s against 0.14 on one).
+            n_threads=1 if leave_one_out else blas_threads(),
             missing_detail=lambda value: value > neighbours(),
         )
         scale = best * plan.rescale

@@ -146,7 +146,7 @@ def _cholesky_solve(gram, cross, alpha):
     # 51 (on one thread 62 and 76).
     try:
         lower = np.linalg.cholesky(system)
-    except np.linalg.LinAlgError:
+    except linalg.LinAlgError:
         return None
     pivots = np.diag(lower) ** 2
     if pivots.min() <= _null_space_cutoff(np.sort(pivots)):

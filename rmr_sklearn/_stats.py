@@ -270,10 +270,10 @@ class _Accumulator:
     sum blocks at once, and the features' own products are numpy's, so one
     BLAS library runs the pass. Two copies of OpenBLAS (numpy's and
     scipy's wheels each ship one) alternating with two threads each slowed
-    each other down: scipy's in-place syrk of each block made a fit of
-    20,000 rows and 1,000 features 1.3 times slower on two BLAS threads
-    than on one, and ``n_jobs=2`` no faster than one thread (see
-    ``benchmarks/bench_parallel.py``)."""
+    each other down: with scipy's in-place syrk a direct fit of 20,000 rows
+    and 1,000 features took 1.25-1.32 times as long on two BLAS threads as
+    on one, and ``n_jobs=2`` as long as one thread
+    (``benchmarks/bench_threads.py``)."""
 
     def __init__(self, y_offset, s_offset):
         self.stats = SufficientStats.zeros(y_offset, s_offset)

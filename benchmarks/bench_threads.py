@@ -23,6 +23,8 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
+from pathlib import Path
 
 SIZES = [(1000, 1000), (10000, 1000), (40000, 1000), (10000, 2000), (40000, 2000)]
 QUICK_SIZES = [(2000, 500), (10000, 500)]
@@ -63,14 +65,14 @@ def parse_args():
     return parser.parse_args()
 
 
-def fit_seconds(sizes, env, n_jobs, repeats, checkout=None):
-    """Median fit seconds of each size, in a subprocess with ``env`` set."""
+def fit_seconds(sizes, env, n_jobs, repeats, checkout):
+    """Median fit seconds of each size, in a subprocess with ``env`` set and
+    the package of ``checkout`` first on its path."""
     environment = {k: v for k, v in os.environ.items() if k != "OMP_NUM_THREADS"}
     environment.update(env)
-    if checkout is not None:
-        environment["PYTHONPATH"] = os.pathsep.join(
-            [checkout, environment.get("PYTHONPATH", "")]
-        )
+    environment["PYTHONPATH"] = os.pathsep.join(
+        [checkout, environment.get("PYTHONPATH", "")]
+    )
     result = subprocess.run(
         [sys.executable, "-c", FIT_SCRIPT, json.dumps([sizes, n_jobs, repeats])],
         env=environment,
@@ -78,7 +80,7 @@ def fit_seconds(sizes, env, n_jobs, repeats, checkout=None):
         text=True,
         check=True,
         # Not this folder: the package must come from the checkout asked for.
-        cwd=os.path.dirname(os.path.abspath(os.sep)),
+        cwd=tempfile.gettempdir(),
     )
     return json.loads(result.stdout)
 
@@ -86,10 +88,13 @@ def fit_seconds(sizes, env, n_jobs, repeats, checkout=None):
 def main():
     args = parse_args()
     sizes = QUICK_SIZES if args.quick else SIZES
-    codes = [("this checkout", None)]
+    codes = [("this checkout", str(Path(__file__).resolve().parents[1]))]
     if args.compare:
         codes.append((args.compare, os.path.abspath(args.compare)))
-    print(f"direct fits of a 2-d sine; median of {args.repeats} fits; {os.cpu_count()} cores")
+    print(
+        f"direct fits of a 2-d sine; median of {args.repeats} fits; "
+        f"{os.cpu_count()} cores"
+    )
     print()
     header = " | ".join(f"{n:,} x M={M}" for n, M in sizes)
     print(f"| code | setting | {header} |")
@@ -100,7 +105,8 @@ def main():
             seconds = fit_seconds(sizes, env, n_jobs, args.repeats, checkout)
             reference = reference or seconds
             cells = " | ".join(
-                f"{s:.3f} s ({r / s:.2f}x)" for s, r in zip(seconds, reference)
+                f"{s:.3f} s ({r / s:.2f}x)"
+                for s, r in zip(seconds, reference, strict=True)
             )
             print(f"| {code} | {label} | {cells} |", flush=True)
     print()

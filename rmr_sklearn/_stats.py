@@ -361,7 +361,9 @@ def accumulate_stats(
     rows = default_rows if batch_size is None else batch_size
     # Per thread: an accumulator, its block Gram, and a block with its float64
     # widening.
-    per_thread = 2 * gram_bytes(n_components) + rows * n_components * (X.dtype.itemsize + 8)
+    per_thread = 2 * gram_bytes(n_components) + rows * n_components * (
+        X.dtype.itemsize + 8
+    )
     available = available_memory()
     n_threads = thread_count(
         n_jobs,

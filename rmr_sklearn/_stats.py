@@ -458,10 +458,13 @@ _DIRECT_COST = {
     "feature": 1.38e-8,  # n M: projection, sine, widening, cross terms
 }
 # Share of a second thread's speed that the direct backend's Gram products
-# gain (its mapping gains all of it). Measured here, statistics of 35,751 and
-# 200,000 rows at M = 1000 and 2000 on 1 and 2 threads: 0.02 to 0.2 (two
-# hyperthreads share one core's multiply-add units); counting a full second
-# thread had auto pick direct on planet at M=1000, 1.28 s against 0.40 s.
+# gain in the model that picks a backend (its mapping gains all of it). It
+# was measured 0.02 to 0.2 while the products were scipy's, which hold the
+# GIL; numpy's gain 0.44 to 0.86 (35,751 rows at M = 1000 and 2000, 200,000
+# at 1000). Counted as 0.8, auto picked direct for planet at M = 1000 and
+# 2000 on two threads, 0.65 s and 2.02 s against nufft's 0.25 and 0.78: the
+# nufft model is pessimistic on two threads, and 0.1 keeps these choices
+# (and those of the DEM and of uniform 2-d rows) right until it is refitted.
 _DIRECT_PRODUCT_THREAD_GAIN = 0.1
 
 

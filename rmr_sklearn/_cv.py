@@ -157,8 +157,8 @@ class RMRegressorCV(
     batch_size : int, default=None
         Rows mapped at a time; None picks about 32 MiB of features per block.
     n_jobs : int, default=None
-        Threads that map and sum row blocks. None means 1 unless in a
-        :obj:`joblib.parallel_config` context, -1 means all cores.
+        Threads that map and sum row blocks, as in
+        :class:`RMRegressor`: None means as many as BLAS has, -1 all cores.
     random_state : int, RandomState instance or None, default=None
         Seeds the mapping, shared by all candidates and folds. An int gives
         the mapping of ``RMRegressor(random_state=...)``.

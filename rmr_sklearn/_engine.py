@@ -32,7 +32,7 @@ from rmr_sklearn._fourier_eval import (
     fourier_predict,
     predict_fits_memory,
 )
-from rmr_sklearn._parallel import map_in_threads, thread_count
+from rmr_sklearn._parallel import compute_threads, map_in_threads, thread_count
 from rmr_sklearn._stats import (
     accumulate_group_stats,
     accumulate_stats,
@@ -168,14 +168,14 @@ class _Fourier:
             y_offset=y_offset,
             s_offset=s_offset,
             n_groups=n_groups,
-            n_threads=thread_count(n_jobs, X.shape[0]),
+            n_threads=thread_count(compute_threads(n_jobs), X.shape[0]),
         )
         if progress is not None:
             progress(X.shape[0])
         return stats
 
     def predict(self, feature_map, coef, intercept, X, *, n_jobs=None, batch_size=None):
-        n_threads = thread_count(n_jobs, X.shape[0])
+        n_threads = thread_count(compute_threads(n_jobs), X.shape[0])
         prediction = fourier_predict(
             feature_map, coef, intercept, X, n_threads=n_threads
         )

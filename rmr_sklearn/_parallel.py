@@ -37,6 +37,7 @@ __all__ = [
     "map_in_threads",
     "reporting_progress",
     "single_threaded_blas",
+    "compute_threads",
     "thread_count",
 ]
 
@@ -91,6 +92,22 @@ def _blas_libraries():
     if _blas_controller is None:
         _blas_controller = ThreadpoolController().select(user_api="blas")
     return _blas_controller
+
+
+def compute_threads(n_jobs):
+    """``n_jobs`` for work that would otherwise leave the cores to BLAS (a
+    statistics pass, a tiled model's tiles): None is the threads BLAS has
+    (its cores; 1 inside our workers or under a user's
+    ``threadpool_limits``/``OMP_NUM_THREADS``), or a
+    ``joblib.parallel_config`` context's n_jobs where that is more. Work on
+    Python threads, each with a single-threaded BLAS, also shares out what
+    lies between the products (the sines, the widening), which BLAS threads
+    leave to one core: a direct fit of 40,000 rows and 1,000 features on two
+    cores took 0.97 s on two BLAS threads and 0.67 s on two of these
+    (``benchmarks/bench_threads.py``)."""
+    if n_jobs is not None:
+        return n_jobs
+    return max(effective_n_jobs(None), blas_threads())
 
 
 def thread_count(n_jobs, n_tasks, *, bytes_per_thread=0, available_bytes=None):

@@ -176,9 +176,13 @@ class RMRegressor(
         Rows mapped at a time. None picks about 32 MiB of features per block.
         Results do not depend on it beyond floating-point rounding.
     n_jobs : int, default=None
-        Threads that map and sum row blocks. None means 1 unless in a
-        :obj:`joblib.parallel_config` context, -1 means all cores. Results do
-        not depend on it beyond floating-point rounding: on the jacksboro DEM
+        Threads that map and sum row blocks (or run the nufft backend's
+        transforms). None means as many as BLAS has (the cores, or the limit
+        of ``threadpoolctl.threadpool_limits`` or ``OMP_NUM_THREADS``), or a
+        :obj:`joblib.parallel_config` context's n_jobs where that is more;
+        -1 means all cores. Predictions on the direct backend map rows on
+        n_jobs threads (None: 1) and multiply on BLAS's. Results do not
+        depend on it beyond floating-point rounding: on the jacksboro DEM
         at the default alpha, test predictions with 1 and 2 threads differ by
         5e-13 relative at most (``benchmarks/bench_summation_order.py``).
     random_state : int, RandomState instance or None, default=None

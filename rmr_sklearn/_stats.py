@@ -16,7 +16,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from rmr_sklearn._parallel import map_in_threads, thread_count
+from rmr_sklearn._parallel import compute_threads, map_in_threads, thread_count
 
 __all__ = [
     "SufficientStats",
@@ -366,7 +366,7 @@ def accumulate_stats(
     )
     available = available_memory()
     n_threads = thread_count(
-        n_jobs,
+        compute_threads(n_jobs),
         -(-n_samples // rows),
         bytes_per_thread=per_thread,
         available_bytes=None

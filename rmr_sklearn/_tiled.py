@@ -162,8 +162,10 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         not 2-d have no fill.
     n_jobs : int, default=None
         Tiles fitted and evaluated on this many threads (each tile's engine
-        runs on one). None means 1 unless in a :obj:`joblib.parallel_config`
-        context, -1 means all cores.
+        runs on one). None means as many as BLAS has (the cores, or the
+        limit of ``threadpoolctl.threadpool_limits`` or ``OMP_NUM_THREADS``),
+        or a :obj:`joblib.parallel_config` context's n_jobs where that is
+        more; -1 means all cores. A tile's result does not depend on it.
     random_state : int, RandomState instance or None, default=None
         Seeds the tiles' mappings (one integer seed drawn per tile) and the
         coarse model's.

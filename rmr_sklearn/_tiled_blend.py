@@ -22,7 +22,12 @@ from rmr_sklearn._domain import OutsideDomainWarning
 from rmr_sklearn._engine import sufficient_stats
 from rmr_sklearn._hole_fill import cell_sums, held_out_hole_fills
 from rmr_sklearn._mapping import feature_map_of
-from rmr_sklearn._parallel import map_in_threads, single_threaded_blas, thread_count
+from rmr_sklearn._parallel import (
+    compute_threads,
+    map_in_threads,
+    single_threaded_blas,
+    thread_count,
+)
 from rmr_sklearn._progress import steps_hidden
 from rmr_sklearn._tile_rows import weighted_tile_rows
 
@@ -41,7 +46,7 @@ class BlendsTiles(PredictsRows):
         # than on one, on the busy 2 cores; the DEM's 64 tiles fitted in 9.7 s
         # instead of 44 s), so
         # BLAS has one thread even when the tiles run one after another.
-        n_threads = thread_count(self.n_jobs, len(arguments))
+        n_threads = thread_count(compute_threads(self.n_jobs), len(arguments))
         # The tiles' own steps are parts of the one that runs them, on worker
         # threads (which see no progress context) or not.
         with single_threaded_blas(), steps_hidden():

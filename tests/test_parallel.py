@@ -6,9 +6,15 @@ import sys
 import threading
 
 import pytest
+from joblib import parallel_config
 from threadpoolctl import threadpool_info
 
-from rmr_sklearn._parallel import map_in_threads, single_threaded_blas, thread_count
+from rmr_sklearn._parallel import (
+    compute_threads,
+    map_in_threads,
+    single_threaded_blas,
+    thread_count,
+)
 
 
 def _blas_threads():
@@ -65,6 +71,45 @@ def test_thread_count_caps():
     # Memory for two threads' own arrays: two threads, and never fewer than one.
     assert thread_count(4, 10, bytes_per_thread=100, available_bytes=250) == 2
     assert thread_count(4, 10, bytes_per_thread=100, available_bytes=50) == 1
+
+
+def test_compute_threads_are_blas_threads_or_a_joblib_context_s(monkeypatch):
+    monkeypatch.setattr("rmr_sklearn._parallel.blas_threads", lambda: 3)
+    assert compute_threads(None) == 3
+    assert compute_threads(1) == 1
+    assert compute_threads(-1) == -1
+    with parallel_config(n_jobs=5):
+        assert compute_threads(None) == 5
+
+
+def test_a_default_statistics_pass_sums_on_the_blas_threads():
+    # The blocks went to one thread whatever the cores, and BLAS threads
+    # left the sines to one core (benchmarks/bench_threads.py).
+    script = """
+import threading
+import numpy as np
+from threadpoolctl import threadpool_limits
+from rmr_sklearn import RandomMappingFeatures
+from rmr_sklearn._mapping import feature_map_of
+from rmr_sklearn._stats import accumulate_stats
+
+X = np.random.RandomState(0).uniform(size=(400, 2))
+feature_map = feature_map_of(RandomMappingFeatures(20, random_state=0).fit(X))
+
+def threads_used():
+    seen = set()
+    def featurize(block):
+        seen.add(threading.get_ident())
+        return feature_map(block)
+    accumulate_stats(X, X[:, :1], featurize, y_offset=np.zeros(1),
+                     s_offset=np.zeros(20), batch_size=50)
+    return len(seen)
+
+assert threads_used() == 2, threads_used()
+with threadpool_limits(limits=1):
+    assert threads_used() == 1
+"""
+    _in_a_fresh_process(script, blas_threads=2)
 
 
 @pytest.mark.parametrize("n_threads", [1, 3])

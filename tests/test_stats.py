@@ -228,7 +228,7 @@ def test_blocks_sum_in_memory_that_does_not_grow_with_the_blocks(wide):
     # reuses and a block's features, whatever the number of blocks.
     X, Y, mapping = wide
     gram = 1500**2 * 8
-    peak = _peak_memory(lambda: summed(X, Y, mapping, batch_size=250))
+    peak = _peak_memory(lambda: summed(X, Y, mapping, batch_size=250, n_jobs=1))
     assert peak < 2.6 * gram
     stats = summed(X, Y, mapping, batch_size=250)
     S = mapping(X)

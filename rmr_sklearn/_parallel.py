@@ -33,11 +33,11 @@ from threadpoolctl import ThreadpoolController
 
 __all__ = [
     "blas_threads",
+    "compute_threads",
     "current_progress",
     "map_in_threads",
     "reporting_progress",
     "single_threaded_blas",
-    "compute_threads",
     "thread_count",
 ]
 

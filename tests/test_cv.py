@@ -226,7 +226,12 @@ def test_refit_is_the_best_rmregressor_fitted_on_all_rows(random_state):
     # (same seed, so the same nested mapping) gives the same model.
     fresh = RMRegressor(**best.get_params()).fit(X, y)
     assert_allclose(search.mapping_.weights_, fresh.mapping_.weights_)
-    assert_allclose(search.coef_, fresh.coef_, rtol=1e-6, atol=1e-8)
+    # The two sum their statistics in different orders (folds, threads): the
+    # coefficients, up to 2.8e3 on raw coordinates, differ by rounding times
+    # the system's condition (over 40 seeds at most 7.7e-10 of the largest; a
+    # CI run's seed 6.6e-6 on one of 4.58, 1.4e-6 of its own).
+    scale = np.abs(fresh.coef_).max()
+    assert_allclose(search.coef_, fresh.coef_, rtol=1e-6, atol=1e-7 * scale)
     assert_allclose(search.predict(X), fresh.predict(X), rtol=1e-8)
     # best_params_ are RMRegressor parameters.
     if random_state == 0:

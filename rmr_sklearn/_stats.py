@@ -342,8 +342,9 @@ def accumulate_stats(
         Rows per block; None picks about 32 MiB of features per block.
     n_jobs : int, default=None
         Threads that map and sum blocks (numpy's ufuncs and BLAS release the
-        GIL), each with a single-threaded BLAS. None means 1, -1 all cores;
-        never more threads than blocks, nor than memory holds accumulators for.
+        GIL), each with a single-threaded BLAS. None means as many as BLAS has
+        (:func:`~rmr_sklearn._parallel.compute_threads`), -1 all cores; never
+        more threads than blocks, nor than memory holds accumulators for.
     progress : callable, default=None
         Called with the number of rows of each block once it is summed
         (possibly from a worker thread).

@@ -84,30 +84,30 @@ def test_compute_threads_are_blas_threads_or_a_joblib_context_s(monkeypatch):
 
 def test_a_default_statistics_pass_sums_on_the_blas_threads():
     # The blocks went to one thread whatever the cores, and BLAS threads
-    # left the sines to one core (benchmarks/bench_threads.py).
+    # left the sines to one core (benchmarks/bench_threads.py). The threads
+    # asked for are counted: a pool may run both blocks' lists on one thread
+    # when the first finishes before the second is handed out.
     script = """
-import threading
 import numpy as np
 from threadpoolctl import threadpool_limits
+import rmr_sklearn._stats as stats
 from rmr_sklearn import RandomMappingFeatures
 from rmr_sklearn._mapping import feature_map_of
-from rmr_sklearn._stats import accumulate_stats
 
 X = np.random.RandomState(0).uniform(size=(400, 2))
 feature_map = feature_map_of(RandomMappingFeatures(20, random_state=0).fit(X))
+asked = []
+in_threads = stats.map_in_threads
+stats.map_in_threads = lambda f, items, n: asked.append(n) or in_threads(f, items, n)
 
-def threads_used():
-    seen = set()
-    def featurize(block):
-        seen.add(threading.get_ident())
-        return feature_map(block)
-    accumulate_stats(X, X[:, :1], featurize, y_offset=np.zeros(1),
-                     s_offset=np.zeros(20), batch_size=50)
-    return len(seen)
+def threads_asked():
+    stats.accumulate_stats(X, X[:, :1], feature_map, y_offset=np.zeros(1),
+                           s_offset=np.zeros(20), batch_size=50)
+    return asked[-1]
 
-assert threads_used() == 2, threads_used()
+assert threads_asked() == 2, threads_asked()
 with threadpool_limits(limits=1):
-    assert threads_used() == 1
+    assert threads_asked() == 1
 """
     _in_a_fresh_process(script, blas_threads=2)
 

@@ -68,7 +68,7 @@ def in_blocks(function, X, rows, n_jobs):
     """``function`` over blocks of ``rows`` rows of X on threads, its (n, T)
     results concatenated in row order (bounded memory for many points)."""
     starts = range(0, X.shape[0], rows)
-    n_threads = thread_count(n_jobs, len(starts))
+    n_threads = thread_count(compute_threads(n_jobs), len(starts))
     parts = map_in_threads(
         lambda start: function(X[start : start + rows]), starts, n_threads
     )

@@ -14,7 +14,7 @@ import numpy as np
 from rmr_sklearn._domain import Domain
 from rmr_sklearn._engine import grid_backend, in_blocks, predict_backend
 from rmr_sklearn._mapping import feature_map_of
-from rmr_sklearn._parallel import thread_count
+from rmr_sklearn._parallel import compute_threads, thread_count
 from rmr_sklearn._progress import report_step
 from rmr_sklearn._solve import RidgePosterior, solve_ridge
 from rmr_sklearn._stats import block_rows
@@ -130,7 +130,8 @@ class FittedModel:
             feature_map,
             X,
             n_targets=self.n_targets,
-            n_threads=thread_count(n_jobs, X.shape[0]),
+            # The threads the nufft backend would run on: its grids' memory.
+            n_threads=thread_count(compute_threads(n_jobs), X.shape[0]),
         )
         return backend.predict(
             feature_map,

@@ -180,9 +180,8 @@ class RMRegressor(
         transforms). None means as many as BLAS has (the cores, or the limit
         of ``threadpoolctl.threadpool_limits`` or ``OMP_NUM_THREADS``), or a
         :obj:`joblib.parallel_config` context's n_jobs where that is more;
-        -1 means all cores. Predictions on the direct backend map rows on
-        n_jobs threads (None: 1) and multiply on BLAS's. Results do not
-        depend on it beyond floating-point rounding: on the jacksboro DEM
+        -1 means all cores; predictions map row blocks on as many. Results do
+        not depend on it beyond floating-point rounding: on the jacksboro DEM
         at the default alpha, test predictions with 1 and 2 threads differ by
         5e-13 relative at most (``benchmarks/bench_summation_order.py``).
     random_state : int, RandomState instance or None, default=None

@@ -82,7 +82,7 @@ def test_compute_threads_are_blas_threads_or_a_joblib_context_s(monkeypatch):
         assert compute_threads(None) == 5
 
 
-def test_a_default_statistics_pass_sums_on_the_blas_threads():
+def test_a_default_pass_and_prediction_run_on_the_blas_threads():
     # The blocks went to one thread whatever the cores, and BLAS threads
     # left the sines to one core (benchmarks/bench_threads.py). The threads
     # asked for are counted: a pool may run both blocks' lists on one thread
@@ -108,6 +108,16 @@ def threads_asked():
 assert threads_asked() == 2, threads_asked()
 with threadpool_limits(limits=1):
     assert threads_asked() == 1
+
+# Predictions too, with the same values as on one thread.
+import rmr_sklearn._engine as engine
+from rmr_sklearn import RMRegressor
+engine.map_in_threads = lambda f, items, n: asked.append(n) or in_threads(f, items, n)
+model = RMRegressor(n_components=20, weight_scale=1.0, alpha=1.0, batch_size=50,
+                    algorithm="direct").fit(X, X[:, 0])
+by_default = model.predict(X)
+assert asked[-1] == 2, asked[-1]
+assert (model.set_params(n_jobs=1).predict(X) == by_default).all()
 """
     _in_a_fresh_process(script, blas_threads=2)
 

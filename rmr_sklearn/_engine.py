@@ -305,6 +305,9 @@ def sufficient_stats(
     stats : list of SufficientStats
         One per group (one for all rows when ``labels`` is None).
     """
+    # Chosen as on n_jobs's own threads (None: 1), whatever the backend then
+    # runs on (compute_threads): the direct model's thread gain is tuned to
+    # that choice (see rmr_sklearn._stats).
     n_threads = thread_count(n_jobs, X.shape[0])
     backend = stats_backend(
         algorithm,

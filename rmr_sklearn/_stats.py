@@ -304,10 +304,6 @@ class _Accumulator:
         stats.cross += S.T @ Yc
         stats.yy += np.einsum("ij,ij->j", Yc, Yc)
 
-    def result(self):
-        """The statistics."""
-        return self.stats
-
 
 def accumulate_stats(
     X,
@@ -391,7 +387,7 @@ def accumulate_stats(
             accumulator.add(featurize(X[block]), Y[block], weights)
             if progress is not None:
                 progress(min(step, n_samples - start))
-        return accumulator.result()
+        return accumulator.stats
 
     parts = map_in_threads(run, range(n_threads), n_threads)
     total = parts[0]

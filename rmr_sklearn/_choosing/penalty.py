@@ -73,8 +73,14 @@ _GCV_SHARE = 0.2
 # A walk from a search's penalty scores at most this share of the fit's cost,
 # on no fewer rows than this (fewer, in quarter-octave steps, as M falls to
 # the rows' number: on 1,000 rows of 1,000 features all rows cost 2.2 fits,
-# 500 of them 0.4).
-_WALK_SHARE = 0.5
+# 500 of them 0.4). With the search's 0.75 of a fit, a default fit models
+# 2.1 fixed ones, room under 2.5 for what the models leave out. From 0.5 to
+# 0.35, M = 2000 and 1,000-2,000 rows: the 2-d sine of 2,000 rows 2.62 ->
+# 2.44 times a fixed fit on two threads (its walk on 840 rows, not 1,000), its
+# test R² the same to 4 digits, and friedman1-3 and the defaults suite's R²
+# the same or up to 0.0014 higher (``benchmarks/bench_windows.py``,
+# ``bench_defaults.py``).
+_WALK_SHARE = 0.35
 _MIN_WALK_ROWS = 500
 
 

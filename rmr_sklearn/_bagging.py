@@ -28,7 +28,7 @@ from rmr_sklearn._compat import (
 )
 from rmr_sklearn._engine import sufficient_stats
 from rmr_sklearn._mapping import MAPPING_DEFAULTS, feature_map_of
-from rmr_sklearn._parallel import single_threaded_blas, thread_count
+from rmr_sklearn._parallel import compute_threads, single_threaded_blas, thread_count
 from rmr_sklearn._regressor import RMRegressor, average_of, keeps_stats
 from rmr_sklearn._row_split import (
     distinct_ranks,
@@ -130,8 +130,10 @@ class BaggedRMR(
         as dask); with several members at once BLAS is limited to one thread
         inside each, so the machine is not oversubscribed. When there are fewer
         members than ``n_jobs``, each member's own engine gets the spare
-        threads. None means 1 unless in a :func:`joblib.parallel_config`
-        context, -1 means all cores.
+        threads. None means as many as BLAS has (the cores, or the limit of
+        ``threadpoolctl.threadpool_limits`` or ``OMP_NUM_THREADS``), or a
+        :obj:`joblib.parallel_config` context's n_jobs where that is more, as
+        for :class:`RMRegressor`; -1 means all cores.
     random_state : int, RandomState instance or None, default=None
         Seeds the shared mapping (an int draws the same mapping as
         ``RMRegressor(random_state=...)``), the hash that splits the rows and
@@ -331,8 +333,9 @@ class BaggedRMR(
         """(members run at once, engine threads per member): at most n_jobs
         threads in all; with several members at once, BLAS runs on one
         thread inside each."""
-        n_parallel = thread_count(self.n_jobs, self.n_estimators)
-        return n_parallel, max(1, effective_n_jobs(self.n_jobs) // n_parallel)
+        n_jobs = compute_threads(self.n_jobs)
+        n_parallel = thread_count(n_jobs, self.n_estimators)
+        return n_parallel, max(1, effective_n_jobs(n_jobs) // n_parallel)
 
     def _members(self, estimator, seeds, engine_threads):
         """Unfitted members: the estimator with its own seed and threads."""

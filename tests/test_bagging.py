@@ -166,6 +166,32 @@ def test_threads_in_all_stay_within_n_jobs(
     assert _blas_threads() == outside
 
 
+@pytest.mark.parametrize("blas_threads, limited", [(2, True), (1, False)])
+def test_members_run_on_the_blas_threads_by_default(
+    data, monkeypatch, blas_threads, limited
+):
+    # n_jobs=None ran one member at a time whatever the cores; it now takes
+    # the threads BLAS has, as RMRegressor's passes do: members at once, BLAS
+    # on one thread in each.
+    X, y, _ = data
+    monkeypatch.setattr("rmr_sklearn._parallel.blas_threads", lambda: blas_threads)
+    records = []
+    original = base_module.sufficient_stats
+
+    def recording(*args, n_jobs, **kwargs):
+        records.append((n_jobs, _blas_threads()))
+        return original(*args, n_jobs=n_jobs, **kwargs)
+
+    monkeypatch.setattr(base_module, "sufficient_stats", recording)
+    outside = _blas_threads()
+    by_default = BaggedRMR(_member(), n_estimators=4, random_state=0).fit(X, y)
+    assert [n_jobs for n_jobs, _ in records] == [1] * 4
+    for _, blas in records:
+        assert blas == ([1] * len(outside) if limited else outside)
+    one_thread = BaggedRMR(_member(), n_estimators=4, n_jobs=1, random_state=0)
+    assert_allclose(by_default.predict(X), one_thread.fit(X, y).predict(X), rtol=1e-10)
+
+
 def test_sgd_members_average(data):
     X, y, _ = data
     sgd = _member(solver="sgd", eta0=0.01, max_iter=30, tol=None)

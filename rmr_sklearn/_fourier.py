@@ -93,35 +93,43 @@ _UPSAMPLING = 2.0
 # factors, our frequencies and phases); "spread": per point and transform;
 # "interpolate": per frequency and transform (with our assembly of each
 # group's entries); "fft": per G log2 G and transform, G the grid's points.
+# Seconds per unit on one thread, fitted by ``benchmarks/calibrate_fourier.py
+# calibrate --repeats 2`` (finufft 2.6.0, the 2-core development machine,
+# 2026-12-18). Those of the calibration before put nufft's statistics at
+# 2.1-2.3 times their time (2-d, M = 500-2000: 0.65 s modeled for 0.31 s at
+# M = 1000), so auto summed 30,000 rows of 2-d data directly at M = 1000 and
+# 2000, 2.5 and 2 times slower than by nufft.
 _FOURIER_COST = {
     1: {
-        "plan": 9.1e-4,
-        "plan_point": 2.97e-8,
-        "plan_frequency": 1.84e-7,
-        "spread": 8.16e-8,
-        "interpolate": 8.16e-8,
-        "fft": 3.51e-9,
+        "plan": 6.12e-4,
+        "plan_point": 2.22e-8,
+        "plan_frequency": 6.26e-8,
+        "spread": 4.95e-8,
+        "interpolate": 5.57e-8,
+        "fft": 1.72e-9,
     },
     2: {
-        "plan": 6.88e-4,
-        "plan_point": 1.14e-7,
-        "plan_frequency": 4.65e-7,
-        "spread": 2.15e-7,
-        "interpolate": 1.8e-7,
-        "fft": 1.27e-9,
+        "plan": 1.69e-3,
+        "plan_point": 1.37e-8,
+        "plan_frequency": 1.12e-7,
+        "spread": 2.16e-7,
+        "interpolate": 2.08e-7,
+        "fft": 4.58e-10,
     },
     3: {
         "plan": 0.0,
-        "plan_point": 1.55e-7,
-        "plan_frequency": 6.39e-7,
-        "spread": 1.94e-6,
-        "interpolate": 1.68e-6,
-        "fft": 7.93e-10,
+        "plan_point": 5.58e-8,
+        "plan_frequency": 2.49e-7,
+        "spread": 1.35e-6,
+        "interpolate": 1.19e-6,
+        "fft": 4.02e-10,
     },
 }
 # Share of a second thread's speed that finufft gains (its spreading and
-# interpolation scale less well than the direct backend's independent blocks).
-_FOURIER_THREAD_GAIN = 0.6
+# interpolation scale less well than the direct backend's independent blocks):
+# 0.44-0.54 in the same runs (2-d, 100,000 rows at M = 1000 and 1,000,000 at
+# 500; on 30,000 rows at M = 250, 0.04 s, two threads were slower).
+_FOURIER_THREAD_GAIN = 0.5
 
 
 def import_finufft():

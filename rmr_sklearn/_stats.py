@@ -448,21 +448,21 @@ def accumulate_group_stats(X, Y, featurize, groups, n_groups, **kwargs):
 # -- the direct backend's cost model ---------------------------------------
 
 # Seconds per unit of work on one thread, fitted by benchmarks/calibrate_fourier.py
-# (two runs pooled, on the 2-core development machine).
+# (``calibrate --repeats 2``, with the nufft constants, on the 2-core
+# development machine, 2026-12-18).
 _DIRECT_COST = {
-    "call": 1.3e-3,
-    "product": 1.66e-11,  # n M²: the Gram's syrk
-    "feature": 1.38e-8,  # n M: projection, sine, widening, cross terms
+    "call": 3.05e-3,
+    "product": 1.78e-11,  # n M²: the Gram's syrk
+    "feature": 1.04e-8,  # n M: projection, sine, widening, cross terms
 }
 # Share of a second thread's speed that the direct backend's Gram products
-# gain in the model that picks a backend (its mapping gains all of it). It
-# was measured 0.02 to 0.2 while the products were scipy's, which hold the
-# GIL; numpy's gain 0.44 to 0.86 (35,751 rows at M = 1000 and 2000, 200,000
-# at 1000). Counted as 0.8, auto picked direct for planet at M = 1000 and
-# 2000 on two threads, 0.65 s and 2.02 s against nufft's 0.25 and 0.78: the
-# nufft model is pessimistic on two threads, and 0.1 keeps these choices
-# (and those of the DEM and of uniform 2-d rows) right until it is refitted.
-_DIRECT_PRODUCT_THREAD_GAIN = 0.1
+# gain in the model that picks a backend (its mapping gains all of it): the
+# direct statistics ran 1.76-1.98 times as fast on two threads as on one in
+# the calibration's runs (2-d, 100,000 rows at M = 1000, 1,000,000 at 500).
+# It was 0.1 while the nufft constants of the calibration before put nufft
+# at twice its time: with those, 0.8 made auto pick direct for planet on two
+# threads, 2.6 times slower.
+_DIRECT_PRODUCT_THREAD_GAIN = 0.8
 
 
 def _direct_work(n_samples, n_components, n_features):

@@ -79,7 +79,8 @@ _GCV_SHARE = 0.2
 # 2.44 times a fixed fit on two threads (its walk on 840 rows, not 1,000), its
 # test R² the same to 4 digits, and friedman1-3 and the defaults suite's R²
 # the same or up to 0.0014 higher (``benchmarks/bench_windows.py``,
-# ``bench_defaults.py``).
+# ``bench_defaults.py``); the 1-d series of 1,000 rows of
+# ``bench_series.py``, walked on 706 rows instead of 840, -3% to +5% RMSE.
 _WALK_SHARE = 0.35
 _MIN_WALK_ROWS = 500
 

@@ -137,14 +137,9 @@ def test_result_does_not_depend_on_n_jobs(data, combine):
     assert_allclose(fits[0], fits[1], rtol=1e-10)
 
 
-@pytest.mark.parametrize(
-    "n_jobs, n_estimators, engine_threads, limited",
-    [(2, 4, 1, True), (2, 1, 2, False), (1, 3, 1, False)],
-)
-def test_threads_in_all_stay_within_n_jobs(
-    data, monkeypatch, n_jobs, n_estimators, engine_threads, limited
-):
-    X, y, _ = data
+def _record_member_passes(monkeypatch):
+    """The (n_jobs, BLAS threads) of every statistics pass the members run,
+    appended to the list returned as they happen."""
     records = []
     original = base_module.sufficient_stats
 
@@ -155,6 +150,18 @@ def test_threads_in_all_stay_within_n_jobs(
     # Averaged members sum their rows through the base, pooled ones directly.
     monkeypatch.setattr(base_module, "sufficient_stats", recording)
     monkeypatch.setattr(bagging_module, "sufficient_stats", recording)
+    return records
+
+
+@pytest.mark.parametrize(
+    "n_jobs, n_estimators, engine_threads, limited",
+    [(2, 4, 1, True), (2, 1, 2, False), (1, 3, 1, False)],
+)
+def test_threads_in_all_stay_within_n_jobs(
+    data, monkeypatch, n_jobs, n_estimators, engine_threads, limited
+):
+    X, y, _ = data
+    records = _record_member_passes(monkeypatch)
     outside = _blas_threads()
     BaggedRMR(_member(), n_estimators=n_estimators, n_jobs=n_jobs, random_state=0).fit(
         X, y
@@ -175,14 +182,7 @@ def test_members_run_on_the_blas_threads_by_default(
     # on one thread in each.
     X, y, _ = data
     monkeypatch.setattr("rmr_sklearn._parallel.blas_threads", lambda: blas_threads)
-    records = []
-    original = base_module.sufficient_stats
-
-    def recording(*args, n_jobs, **kwargs):
-        records.append((n_jobs, _blas_threads()))
-        return original(*args, n_jobs=n_jobs, **kwargs)
-
-    monkeypatch.setattr(base_module, "sufficient_stats", recording)
+    records = _record_member_passes(monkeypatch)
     outside = _blas_threads()
     by_default = BaggedRMR(_member(), n_estimators=4, random_state=0).fit(X, y)
     assert [n_jobs for n_jobs, _ in records] == [1] * 4

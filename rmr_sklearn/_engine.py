@@ -306,8 +306,10 @@ def sufficient_stats(
         One per group (one for all rows when ``labels`` is None).
     """
     # Chosen as on n_jobs's own threads (None: 1), whatever the backend then
-    # runs on (compute_threads): the direct model's thread gain is tuned to
-    # that choice (see rmr_sklearn._stats).
+    # runs on (compute_threads): the one-thread costs the models were fitted
+    # on. On two, direct gains more than nufft (1.76-1.98 against 1.44-1.54
+    # times, rmr_sklearn._stats and _fourier), which only choices near the
+    # margin would feel.
     n_threads = thread_count(n_jobs, X.shape[0])
     backend = stats_backend(
         algorithm,

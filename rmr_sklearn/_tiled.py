@@ -35,6 +35,7 @@ from rmr_sklearn._mapping import (
     bounds_mean_and_scale,
     feature_map_of,
     fitted_mapping,
+    scale_from_variance,
 )
 from rmr_sklearn._progress import report_step
 from rmr_sklearn._regressor import RMRegressor
@@ -96,6 +97,20 @@ def _tiles_step(n_built, n_continued):
         more = "more" if n_built else "tiles"
         parts.append(f"adding the batch to {n_continued} {more}")
     return ", ".join(parts)
+
+
+def _with_flat_columns_widened(box):
+    """``box`` with each column the rows do not vary in (points on a line, a
+    constant third column) widened to the box of a unit-variance column about
+    its value, ``2 sqrt(3)`` wide: a tile's support must have min < max, and
+    such a column standardises with scale 1, as in a one-model fit
+    (:func:`~rmr_sklearn._mapping.scale_from_variance`)."""
+    centre = box.mean(axis=1)
+    scale = scale_from_variance(centre, (box[:, 1] - box[:, 0]) ** 2 / 12.0)
+    flat = scale == 1.0
+    widened = box.copy()
+    widened[flat] = centre[flat, None] + np.sqrt(3.0) * np.array([-1.0, 1.0])
+    return widened
 
 
 class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstimator):
@@ -343,7 +358,7 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         """The box the tiles cut: the estimator's ``input_bounds`` when
         given (known before the data, as a stream needs), else the data's."""
         if estimator.input_bounds is None:
-            return data.box
+            return _with_flat_columns_widened(data.box)
         bounds_mean_and_scale(estimator.input_bounds, self.n_features_in_)
         return np.asarray(estimator.input_bounds, dtype=np.float64)
 

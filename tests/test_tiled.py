@@ -104,6 +104,24 @@ def test_auto_tiles_hold_one_coefficient_per_three_points(survey):
     assert model.n_coefficients_ <= len(y) / 3
 
 
+@pytest.mark.parametrize("flat", ["line", "third column"])
+def test_a_column_the_rows_do_not_vary_in_is_tiled_once(flat):
+    # Its tiles' supports get the width of a unit-variance column, as one
+    # model standardises it; the tiles' bounds would be empty else.
+    rng = np.random.RandomState(0)
+    if flat == "line":
+        x = rng.uniform(0, 12, 3000)
+        X, y = np.column_stack([x, np.full(3000, 42.0)]), np.sin(x)
+    else:
+        X = np.column_stack([rng.uniform(0, 12, (3000, 2)), np.zeros(3000)])
+        y = _surface(X)
+    tile = RMRegressor(n_components=150)
+    model = TiledRMR(tile, tile_size=4.0, random_state=0).fit(X, y)
+    assert model.tiling_.shape[-1] == 1 and model.n_tiles_ > 1
+    np.testing.assert_array_equal(model.domain_[-1], X[0, -1])
+    assert np.sqrt(np.mean((model.predict(X) - y) ** 2)) < 0.05
+
+
 def test_multi_output_weights_and_compact(survey, tiled):
     X, y = survey
     Y = np.column_stack([y, 2 * y])

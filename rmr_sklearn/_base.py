@@ -226,13 +226,17 @@ class RMRBase:
 
     # -- validation ---------------------------------------------------------
 
-    def _validate_training(self, X, y, sample_weight, *, reset):
+    def _validate_training(self, X, y, sample_weight, *, reset, drop_zero_weight=False):
         """Validate a training set fully before anything fitted is touched.
 
         numpy input is checked here; dask input has its shapes checked here
         and its values chunk by chunk where it is summed, with the same
         messages. With ``reset`` the columns' and targets' moments are
-        computed too (a pass over a dask array).
+        computed too (a pass over a dask array). With ``drop_zero_weight``
+        numpy rows of zero weight are left out, so that they are absent
+        (scikit-learn's convention) from what counts rows too: the searches'
+        subsamples, a calibration's held-out sets (for estimators that do
+        not index the rows they were given, as CV folds and bagging do).
         """
         min_samples = 2 if reset else 1
         if hasattr(X, "__dask_graph__"):
@@ -254,8 +258,18 @@ class RMRBase:
             **_TRAINING_CHECKS,
         )
         X, Y, sample_weight = _finish_rows(X, y, sample_weight)
+        if drop_zero_weight and not sample_weight.all():
+            fitted = sample_weight > 0
+            if np.count_nonzero(fitted) < min_samples:
+                raise ValueError(
+                    f"{np.count_nonzero(fitted)} row(s) have a positive sample "
+                    f"weight; at least {min_samples} are needed to fit."
+                )
+            X, Y, sample_weight = X[fitted], Y[fitted], sample_weight[fitted]
         data = TrainingData(X, Y, sample_weight, np.ndim(y) == 1, is_dask=False)
-        data.box = bounding_box(X)
+        # The domain is that of the rows fitted on: a row of zero weight is as
+        # good as absent (scikit-learn's convention), so it covers nothing.
+        data.box = bounding_box(X[sample_weight > 0])
         if reset:
             data.x_mean, data.x_scale = weighted_mean_and_scale(X, sample_weight)
             data.y_mean = np.average(Y, axis=0, weights=sample_weight)
@@ -281,26 +295,23 @@ class RMRBase:
         return data
 
     def _domain_for(self, data, *, previous=None):
-        """The training domain to keep: ``data``'s bounding box and, for 2-d
-        inputs, its coverage raster; extended from ``previous`` (the model's
-        own, when partial_fit adds a batch)."""
-        if data.box is None:
-            # A later dask batch: its values were checked when it was summed.
-            import dask
-
-            data.box = bounding_box(
-                np.array(dask.compute(data.X.min(axis=0), data.X.max(axis=0)))
-            )
+        """The training domain to keep: the bounding box of ``data``'s rows of
+        positive weight and, for 2-d inputs, their coverage raster; extended
+        from ``previous`` (the model's own, when partial_fit adds a batch)."""
         if not data.is_dask:
+            fitted = data.X[data.sample_weight > 0]
             if previous is None:
-                return Domain.of_points(data.X, data.box)
-            return previous.extended(data.X, data.box)
+                return Domain.of_points(fitted, data.box)
+            return previous.extended(fitted, data.box)
+        from rmr_sklearn._dask import dask_box, dask_coverage
+
+        if data.box is None:
+            # A later batch: its values were checked when it was summed.
+            data.box = dask_box(data.X, data.sample_weight)
         box = data.box if previous is None else merge_boxes(previous.box, data.box)
         if data.X.shape[1] != 2:
             return Domain(box)
-        from rmr_sklearn._dask import dask_coverage
-
-        coverage = dask_coverage(data.X, box)
+        coverage = dask_coverage(data.X, data.sample_weight, box)
         if previous is not None:
             coverage = coverage.merged(previous.coverage.centres(), box)
         return Domain(box, coverage)

@@ -54,31 +54,39 @@ COARSE_GRID_POINTS = 32
 FIELD_GRID_POINTS = 2 * COVERAGE_CELLS
 
 
-def group_occupancy(X, labels, n_groups, coverage):
+def group_occupancy(X, labels, n_groups, coverage, sample_weight=None):
     """The cells of ``coverage``'s raster that hold rows of each group,
-    (n_groups, n_x, n_y) booleans, for numpy or dask rows X."""
+    (n_groups, n_x, n_y) booleans, for numpy or dask rows X (and weights:
+    a row of zero weight holds no cell)."""
     if hasattr(X, "to_delayed"):
         import dask
 
         bounds = np.concatenate([[0], np.cumsum(X.chunks[0])])
+        weights = (
+            [None] * len(bounds[1:])
+            if sample_weight is None
+            else sample_weight.to_delayed().ravel()
+        )
         parts = [
-            dask.delayed(_occupancy)(block, labels[a:b], n_groups, coverage)
-            for block, a, b in zip(
-                X.to_delayed()[:, 0], bounds[:-1], bounds[1:], strict=True
+            dask.delayed(_occupancy)(block, labels[a:b], n_groups, coverage, w)
+            for block, a, b, w in zip(
+                X.to_delayed()[:, 0], bounds[:-1], bounds[1:], weights, strict=True
             )
         ]
         return np.any(dask.compute(*parts), axis=0)
-    return _occupancy(X, labels, n_groups, coverage)
+    return _occupancy(X, labels, n_groups, coverage, sample_weight)
 
 
-def _occupancy(X, labels, n_groups, coverage):
+def _occupancy(X, labels, n_groups, coverage, sample_weight=None):
     shape = np.array(coverage.shape)
     occupied = np.zeros((n_groups, *coverage.shape), dtype=bool)
     for start in range(0, len(X), 2**16):
-        block = np.asarray(X[start : start + 2**16], dtype=np.float64)
-        index = np.floor((block - coverage.origin) / coverage.cell).astype(np.intp)
-        index = np.clip(index, 0, shape - 1)
-        occupied[labels[start : start + 2**16], index[:, 0], index[:, 1]] = True
+        rows = slice(start, start + 2**16)
+        block = np.asarray(X[rows], dtype=np.float64)
+        held = slice(None) if sample_weight is None else sample_weight[rows] > 0
+        index = np.floor((block[held] - coverage.origin) / coverage.cell)
+        index = np.clip(index.astype(np.intp), 0, shape - 1)
+        occupied[labels[rows][held], index[:, 0], index[:, 1]] = True
     return occupied
 
 

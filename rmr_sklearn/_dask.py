@@ -25,6 +25,7 @@ from rmr_sklearn._parallel import single_threaded_blas
 __all__ = [
     "DaskMoments",
     "as_row_chunked",
+    "dask_box",
     "dask_coverage",
     "dask_moments",
     "dask_predict",
@@ -124,10 +125,29 @@ def _chunk_moments(validate, X, y, sample_weight):
     sum_w = float(w.sum())
     X64 = X.astype(np.float64)
     mean = w @ X64 / sum_w if sum_w > 0 else np.zeros(X.shape[1])
-    box = np.full((X.shape[1], 2), [np.inf, -np.inf])
-    if X.shape[0]:
-        box = bounding_box(X64)
-    return sum_w, mean, w @ (X64 - mean) ** 2, w @ Y, box
+    return sum_w, mean, w @ (X64 - mean) ** 2, w @ Y, _fitted_box(X64, w)
+
+
+def _fitted_box(X, sample_weight):
+    """The bounding box of a chunk's rows of positive weight (a row of zero
+    weight covers nothing), ``[inf, -inf]`` on each column when there are
+    none: nothing, for :func:`~rmr_sklearn._domain.merge_boxes`."""
+    if sample_weight is not None:
+        X = X[sample_weight > 0]
+    if not X.shape[0]:
+        return np.full((X.shape[1], 2), [np.inf, -np.inf])
+    return bounding_box(X)
+
+
+def _chunk_box(X, y, sample_weight):
+    return _fitted_box(np.asarray(X, dtype=np.float64), sample_weight)
+
+
+def dask_box(X, sample_weight):
+    """The bounding box of a dask array's rows of positive weight (one more
+    pass over X), chunk by chunk on the workers."""
+    boxes = _per_chunk(X, None, sample_weight, _chunk_box)
+    return functools.reduce(merge_boxes, boxes)
 
 
 def dask_moments(X, y, sample_weight, validate):
@@ -268,7 +288,9 @@ def _reduce_chunks(X, y, sample_weight, validate, chunk_function, extras, combin
     return result
 
 
-def _chunk_coverage(X, box):
+def _chunk_coverage(X, sample_weight, box):
+    if sample_weight is not None:
+        X = X[sample_weight > 0]
     return Coverage.of_points(X, box).occupied() if X.shape[0] else None
 
 
@@ -278,10 +300,17 @@ def _union(left, right):
     return left | right
 
 
-def dask_coverage(X, box):
-    """The :class:`~rmr_sklearn._domain.Coverage` of a dask array's rows
-    over ``box`` (one more pass over X), the chunks' rasters OR-ed."""
-    parts = [dask.delayed(_chunk_coverage)(x, box) for x in _blocks(X, X.numblocks[0])]
+def dask_coverage(X, sample_weight, box):
+    """The :class:`~rmr_sklearn._domain.Coverage` of a dask array's rows of
+    positive weight over ``box`` (one more pass over X), the chunks' rasters
+    OR-ed."""
+    n_chunks = X.numblocks[0]
+    parts = [
+        dask.delayed(_chunk_coverage)(x, w, box)
+        for x, w in zip(
+            _blocks(X, n_chunks), _blocks(sample_weight, n_chunks), strict=True
+        )
+    ]
     (occupied,) = dask.compute(_tree_reduce(parts, _union))
     empty = Coverage.of_points(np.empty((0, 2)), box)
     return Coverage(empty.origin, empty.cell, empty.shape, np.packbits(occupied))

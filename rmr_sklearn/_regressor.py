@@ -676,7 +676,9 @@ class RMRegressor(
         check_sgd_input(self.solver, X)
         self._penalty_weights()
         keep_stats = keeps_stats(self)
-        data = self._validate_training(X, y, sample_weight, reset=True)
+        data = self._validate_training(
+            X, y, sample_weight, reset=True, drop_zero_weight=True
+        )
         params = self._fit_mapping_parameters()
         weight_scale = self._weight_scale_for(
             data, params, self.fit_intercept, search=self.solver != "sgd"
@@ -780,7 +782,9 @@ class RMRegressor(
         check_sgd_input(self.solver, X)
         self._penalty_weights()
         first_call = not self.__sklearn_is_fitted__()
-        data = self._validate_training(X, y, sample_weight, reset=first_call)
+        data = self._validate_training(
+            X, y, sample_weight, reset=first_call, drop_zero_weight=True
+        )
         if first_call:
             params = self._fit_mapping_parameters()
             weight_scale = self._weight_scale_for(

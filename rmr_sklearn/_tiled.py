@@ -741,7 +741,9 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
             Fitted estimator.
         """
         estimator = self._checked_estimator()
-        data = self._validate_training(X, y, sample_weight, reset=True)
+        data = self._validate_training(
+            X, y, sample_weight, reset=True, drop_zero_weight=True
+        )
         self._start(estimator, data, known_rows=True)
         self._add_batch(estimator, data, first_fit=True)
         self._add_to_fill(data, first_batch=True)
@@ -787,7 +789,9 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
                 "fit exactly. Call partial_fit before compact(), or fit it "
                 "again on all the data."
             )
-        data = self._validate_training(X, y, sample_weight, reset=first_call)
+        data = self._validate_training(
+            X, y, sample_weight, reset=first_call, drop_zero_weight=True
+        )
         if first_call:
             self._start(estimator, data, known_rows=False)
             self._add_batch(estimator, data, first_fit=False)

@@ -178,7 +178,9 @@ class CalibratesPredictions:
         True
         """
         check_is_fitted(self)
-        data = self._validate_training(X, y, sample_weight, reset=False)
+        data = self._validate_training(
+            X, y, sample_weight, reset=False, drop_zero_weight=True
+        )
         plan = calibration_plan(
             data.X, data.n_samples, self.n_features_in_, _seed_of(self)
         )
@@ -191,7 +193,9 @@ class CalibratesPredictions:
         if coverage is None:
             distances = [np.zeros(len(X)) for X, _, _ in rows]
         else:
-            occupancy = group_occupancy(data.X, plan.labels, plan.n_groups, coverage)
+            occupancy = group_occupancy(
+                data.X, plan.labels, plan.n_groups, coverage, data.sample_weight
+            )
 
             def held_out_distances(hole_near):
                 return [

@@ -111,6 +111,32 @@ def test_dask_fit_with_an_empty_row_chunk_equals_numpy_fit(
     assert_allclose(std.compute(), expected_std, rtol=1e-8)
 
 
+def test_dask_domain_leaves_out_rows_of_zero_weight(client, data):
+    # As the numpy fit, which leaves those rows out: the box and coverage of
+    # a fit and of a later batch (computed on the workers) are those of the
+    # rows of positive weight.
+    X, Y, sample_weight = data
+    sample_weight = np.where(X[:, 1] < 0, 0.0, sample_weight)
+    numpy_fit = _model().fit(X, Y, sample_weight=sample_weight)
+    dask_fit = _model().fit(*_as_dask(X, Y, sample_weight))
+    batches = [slice(0, 1000), slice(1000, None)]
+    numpy_stream, dask_stream = _model(), _model()
+    for rows in batches:
+        numpy_stream.partial_fit(X[rows], Y[rows], sample_weight=sample_weight[rows])
+        dask_stream.partial_fit(*_as_dask(X[rows], Y[rows], sample_weight[rows]))
+    xs = np.linspace(5e5 - 3, 5e5 + 3, 7)
+    ys = np.linspace(-120, 120, 9)
+    for dask_model, numpy_model in ((dask_fit, numpy_fit), (dask_stream, numpy_stream)):
+        assert_array_equal(dask_model.domain_, numpy_model.domain_)
+        assert dask_model.domain_[1, 0] >= 0
+        masked = np.isnan(dask_model.predict_grid(xs, ys, mask_distance=10.0))
+        assert_array_equal(
+            masked, np.isnan(numpy_model.predict_grid(xs, ys, mask_distance=10.0))
+        )
+        # (targets, y, x): the rows of negative y had no weight.
+        assert masked[:, ys < -20].all() and not masked[:, ys > 20].any()
+
+
 def test_nufft_stats_of_a_dask_chunk_stream_its_rows(client, data, monkeypatch):
     # Each chunk's statistics come from the numpy backend, which takes the
     # rows of a chunk larger than its own chunks in several transforms.

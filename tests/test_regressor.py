@@ -86,6 +86,37 @@ def test_integer_weights_equal_repeated_rows(data, solver):
     np.testing.assert_allclose(weighted.intercept_, repeated.intercept_, rtol=1e-10)
 
 
+def test_rows_of_zero_weight_are_absent_rows():
+    # scikit-learn's convention, for the automatic choices (whose searches
+    # subsample rows), the domain, the masks and the calibration too: the
+    # rows of zero weight cover half the box, which is then a hole.
+    X, y = terrain(n=3000)
+    weight = np.where(X[:, 0] < 0, 0.0, 1.0)
+    kept = weight > 0
+    params = {"n_components": 300, "random_state": 0}
+    weighted = RMRegressor(**params).fit(X, y, sample_weight=weight)
+    absent = RMRegressor(**params).fit(X[kept], y[kept])
+    assert weighted.weight_scale_ == absent.weight_scale_
+    assert weighted.alpha_ == absent.alpha_
+    np.testing.assert_array_equal(weighted.coef_, absent.coef_)
+    np.testing.assert_array_equal(weighted.domain_, absent.domain_)
+    assert weighted.domain_[0, 0] >= 0
+    xs, ys = np.array([-2.0, 2.0]), np.array([0.0])
+    np.testing.assert_array_equal(
+        weighted.predict_grid(xs, ys, mask_distance=0.3),
+        absent.predict_grid(xs, ys, mask_distance=0.3),
+    )
+    assert np.isnan(weighted.predict_grid(xs, ys, mask_distance=0.3)[0, 0])
+    weighted.calibrate(X, y, sample_weight=weight)
+    absent.calibrate(X[kept], y[kept])
+    at = np.array([[1.0, 0.0], [2.5, 1.0]])
+    np.testing.assert_allclose(
+        weighted.predict(at, return_std=True)[1],
+        absent.predict(at, return_std=True)[1],
+        rtol=1e-12,
+    )
+
+
 def test_closed_form_solvers_agree_and_sgd_comes_close(data):
     X, y = data
     predictions = {

@@ -104,6 +104,32 @@ def test_auto_tiles_hold_one_coefficient_per_three_points(survey):
     assert model.n_coefficients_ <= len(y) / 3
 
 
+def test_rows_of_zero_weight_are_absent_rows(survey):
+    # Tiles, their automatic choices, the domain and the calibration are
+    # those of the data without them: the zero-weight third is a hole.
+    X, y = survey
+    weight = np.where(X[:, 0] < 4, 0.0, 1.0)
+    kept = weight > 0
+    tile = RMRegressor(n_components=150)
+    weighted = TiledRMR(tile, random_state=0).fit(X, y, sample_weight=weight)
+    absent = TiledRMR(tile, random_state=0).fit(X[kept], y[kept])
+    assert weighted.tiling_.shape == absent.tiling_.shape
+    for edges, expected in zip(
+        weighted.tiling_.edges, absent.tiling_.edges, strict=True
+    ):
+        np.testing.assert_array_equal(edges, expected)
+    np.testing.assert_array_equal(weighted.domain_, absent.domain_)
+    weighted.calibrate(X, y, sample_weight=weight)
+    absent.calibrate(X[kept], y[kept])
+    at = np.array([[2.0, 6.0], [8.0, 6.0]])
+    for left, right in zip(
+        weighted.predict(at, return_std=True),
+        absent.predict(at, return_std=True),
+        strict=True,
+    ):
+        np.testing.assert_allclose(left, right, rtol=1e-12)
+
+
 @pytest.mark.parametrize("flat", ["line", "third column"])
 def test_a_column_the_rows_do_not_vary_in_is_tiled_once(flat):
     # Its tiles' supports get the width of a unit-variance column, as one

@@ -489,7 +489,8 @@ class UncertaintyCalibration:
         quantile times the calibrated std (..., T)."""
         quantile = self.quantile(coverage)
         far = (np.asarray(distance) > self.near)[..., None]
-        return np.where(far, quantile[1], quantile[0]) * std
+        # A zero std is a certain prediction, whatever the quantile.
+        return np.where(std > 0, np.where(far, quantile[1], quantile[0]) * std, 0.0)
 
 
 def fit_calibration(
@@ -578,7 +579,10 @@ def fit_calibration(
     remaining = np.sqrt(np.maximum(residuals**2 - departure**2, 0.0))
     block = None if block is None else np.asarray(block)[kept]
     base = np.ones_like(residuals) if posterior_std is None else posterior_std[kept]
-    base = np.maximum(base * local_scale[:, None], 1e-300)
+    # A posterior std below rounding of the residuals (an exactly fitted
+    # constant target) counts as that much: the squared scores stay finite.
+    rounding = np.finfo(np.float64).eps * np.sqrt(np.mean(residuals**2, axis=0))
+    base = np.maximum(base * local_scale[:, None], np.maximum(rounding, 1e-300))
     far_rows = distance > near
     if variogram is None:
         std_power, std_reference = _std_power(remaining, base, far_rows, block)
@@ -608,8 +612,14 @@ def fit_calibration(
         ratios = _non_decreasing_by_class(ratios, counts, far)
     ratios = np.maximum(ratios, np.finfo(np.float64).tiny)
     power = np.array([_tail_power(knots, ratios[:, t]) for t in range(z2.shape[1])])
-    scores = np.abs(residuals) / np.hypot(
-        base * np.sqrt(_ratio(knots, ratios, power, distance)), departure
+    width = np.hypot(base * np.sqrt(_ratio(knots, ratios, power, distance)), departure)
+    # An exact prediction of a zero std (a constant target) needs no width;
+    # an error there, no multiple of it.
+    scores = np.divide(
+        np.abs(residuals),
+        width,
+        out=np.where(residuals == 0, 0.0, np.inf),
+        where=width > 0,
     )
     classes = [distance <= near, distance > near]
     if classes[1].sum() < 20 or classes[0].sum() < 20:
@@ -646,7 +656,10 @@ def _block_factor(z2, far, block):
     if len(means) < 3:
         return np.ones(z2.shape[1])
     pooled = z2[far].mean(axis=0)
-    return np.maximum(np.quantile(np.array(means), BLOCK_SHARE, axis=0) / pooled, 1.0)
+    worse = np.quantile(np.array(means), BLOCK_SHARE, axis=0)
+    # No far residual at all (a constant target): nothing to scale.
+    factor = np.divide(worse, pooled, out=np.ones_like(pooled), where=pooled > 0)
+    return np.maximum(factor, 1.0)
 
 
 def _std_power(residuals, base, far, block):

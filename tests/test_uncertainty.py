@@ -355,3 +355,17 @@ def test_tiled_held_out_predictions_are_those_of_a_refit():
         refit_prediction, refit_std = refit.predict(X_set, return_std=True)
         np.testing.assert_allclose(prediction[:, 0], refit_prediction, atol=1e-8)
         np.testing.assert_allclose(std[:, 0], refit_std, rtol=1e-8)
+
+
+@pytest.mark.parametrize("model", [small(), TiledRMR(random_state=0)], ids=type)
+def test_a_constant_target_gives_exact_intervals(model):
+    # Zero residuals over a zero posterior std: no width, and no NaN or
+    # overflow on the way.
+    X = np.random.RandomState(0).uniform(0, 1000, size=(3000, 2))
+    y = np.full(len(X), 7.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        model.fit(X, y).calibrate(X, y)
+        lower, upper = model.predict_interval(X[:5])
+    np.testing.assert_allclose(lower, 7.0)
+    np.testing.assert_allclose(upper, 7.0)

@@ -24,6 +24,7 @@ Everything here is a plain function on arrays (or the small value
 """
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -454,6 +455,22 @@ class UncertaintyCalibration:
         """The std (..., T) of :meth:`std` without a departure, with the
         predictions' :meth:`departure` (..., T) added in quadrature."""
         return np.hypot(std, departure)
+
+    def warn_if_beyond(self, coverage):
+        """Warn, as from the caller's caller, where ``coverage`` asks for a
+        conformal rank beyond a class's number of residuals: its interval is
+        then that of the largest (see :meth:`quantile`), short of it."""
+        fewest = min(self.n_scores)
+        if math.ceil((fewest + 1) * coverage) > fewest:
+            warnings.warn(
+                f"coverage={coverage} needs at least "
+                f"{math.ceil(coverage / (1 - coverage))} held-out residuals of a "
+                f"kind; this calibration has {fewest}, so the interval is that of "
+                "the largest and may cover less. Calibrate on more rows, or ask "
+                "for a lower coverage.",
+                UserWarning,
+                stacklevel=3,
+            )
 
     def quantile(self, coverage):
         """The conformal quantile of each class at ``coverage``, (2, T): the

@@ -331,6 +331,7 @@ class CalibratesPredictions:
                 "needs the held-out residuals that calibrate measures. Call "
                 "calibrate(X, y) with the training rows after fit."
             )
+        calibration.warn_if_beyond(coverage)
         predict_mean, predict_std = self._row_functions(True)
         raster = self._training_domain().coverage
 
@@ -376,6 +377,7 @@ class CalibratesPredictions:
                 "calibrate measures. Call calibrate(X, y) with the training rows "
                 "after fit."
             )
+        calibration.warn_if_beyond(coverage)
         grid, std = self.predict_grid(
             xs, ys, return_std=True, mask_distance=mask_distance
         )

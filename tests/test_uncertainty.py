@@ -369,3 +369,21 @@ def test_a_constant_target_gives_exact_intervals(model):
         lower, upper = model.predict_interval(X[:5])
     np.testing.assert_allclose(lower, 7.0)
     np.testing.assert_allclose(upper, 7.0)
+
+
+def test_a_coverage_beyond_the_residuals_says_so():
+    # Split-conformal ranks: 0.99 needs 99 residuals of a kind, which 300 rows
+    # do not hold out near the data; the interval is that of the largest.
+    rng = np.random.RandomState(0)
+    X = rng.uniform(0, 100, size=(300, 2))
+    y = np.sin(X[:, 0] / 10) + 0.1 * rng.normal(size=300)
+    model = small().fit(X, y).calibrate(X, y)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        model.predict_interval(X[:3], coverage=0.9)
+    for interval in (model.predict_interval, model.predict_grid_interval):
+        arguments = (
+            (X[:3],) if interval == model.predict_interval else (X[:3, 0], X[:3, 1])
+        )
+        with pytest.warns(UserWarning, match="coverage=0.99 needs at least 99"):
+            interval(*arguments, coverage=0.99)

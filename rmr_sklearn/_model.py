@@ -104,7 +104,8 @@ class FittedModel:
         if self.stats is None:
             raise ValueError(
                 f"This {owner} {self.no_stats_reason}; predict(return_std=True) "
-                "needs the statistics the model was solved from."
+                "and a calibration made before compact() (predict_interval) need "
+                "the statistics the model was solved from."
             )
         return RidgePosterior(
             self.stats,

@@ -444,6 +444,7 @@ class RMRegressor(
         self : object
             The same estimator, compact.
         """
+        self._warn_if_compact_breaks_calibration()
         return self._set_model(self._model().compact())
 
     # -- what prediction needs (PredictsRows) --------------------------------

@@ -866,6 +866,7 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
             The same estimator, compact.
         """
         check_is_fitted(self)
+        self._warn_if_compact_breaks_calibration()
         for model in (*self.tiles_, self.coarse_):
             if model is not None:
                 model.compact()

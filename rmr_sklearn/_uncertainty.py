@@ -45,6 +45,7 @@ The distance to the training points is measured here, from the
 
 import functools
 import operator
+import warnings
 
 import numpy as np
 from sklearn.utils.validation import check_array, check_is_fitted
@@ -114,6 +115,21 @@ class CalibratesPredictions:
 
     def _fills_holes(self):
         return False
+
+    def _warn_if_compact_breaks_calibration(self):
+        """Before ``compact()``: warn where the calibration multiplies the
+        posterior std, which needs the statistics that compact drops."""
+        calibration = self._uncertainty_calibration()
+        if calibration is not None and calibration.uses_posterior:
+            warnings.warn(
+                f"This {type(self).__name__}'s calibration multiplies the "
+                "posterior std, which needs the statistics that compact() drops: "
+                "predict_interval and predict(return_std=True) will raise. For a "
+                "small calibrated model call compact() first, then calibrate(X, y) "
+                "(on the distance to the data alone).",
+                UserWarning,
+                stacklevel=3,
+            )
 
     @property
     def is_calibrated(self):

@@ -101,11 +101,20 @@ def test_a_new_fit_forgets_compact_and_pickle_keep(holed, calibrated):
     assert not model.is_calibrated
     with pytest.raises(ValueError, match="not calibrated"):
         model.predict_interval(X_hole)
-    model.calibrate(X, y).compact()
+    # The calibrated std multiplies the posterior's, which compact drops: it
+    # says so, and so does the interval it cannot give.
+    with pytest.warns(UserWarning, match=r"call compact\(\) first, then calibrate"):
+        model.calibrate(X, y).compact()
     assert model.is_calibrated
-    # The calibrated std multiplies the posterior's, which compact dropped.
-    with pytest.raises(ValueError, match="compact"):
+    with pytest.raises(ValueError, match=r"calibration made before compact\(\)"):
         model.predict_interval(X_hole)
+    # Calibrated after compact(), on the distance alone, it gives intervals.
+    model.fit(X, y).compact()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        model.calibrate(X, y).compact()
+    lower, upper = model.predict_interval(X_hole)
+    assert np.all(lower < upper)
 
 
 def test_skops_round_trip(tmp_path, calibrated, holed):
@@ -293,6 +302,8 @@ def test_tiled_pickle_keeps_and_a_new_fit_forgets(holed, tiled_calibrated):
     _, std = model.predict(X_hole, return_std=True)
     _, posterior_std = tiled_small().fit(X, y).predict(X_hole, return_std=True)
     np.testing.assert_array_equal(std, posterior_std)
+    with pytest.warns(UserWarning, match=r"TiledRMR's calibration .* compact\(\)"):
+        model.calibrate(X, y).compact()
 
 
 def test_tiled_multi_output(holed):

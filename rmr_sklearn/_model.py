@@ -167,7 +167,14 @@ class FittedModel:
 
 def grid_axis(axis, name):
     """A grid's axis as a 1-d float64 array of finite coordinates."""
-    axis = np.asarray(axis, dtype=np.float64).ravel()
+    axis = np.asarray(axis, dtype=np.float64)
+    if axis.ndim > 1:
+        raise ValueError(
+            f"{name} must be the grid's coordinates along one axis, 1-d; got "
+            f"shape {axis.shape}. Pass the axes of a meshgrid, not its arrays "
+            "(the grid is every pair of xs and ys)."
+        )
+    axis = axis.ravel()
     if axis.size == 0 or not np.isfinite(axis).all():
         raise ValueError(
             f"{name} must hold at least one finite coordinate, and only finite "

@@ -656,6 +656,9 @@ def test_predict_grid_of_several_targets_and_bad_input(noisy_surface):
     np.testing.assert_allclose(grid[1], -grid[0], rtol=1e-6, atol=1e-6)
     with pytest.raises(ValueError, match="xs must hold at least one finite"):
         model.predict_grid([], [1.0])
+    xx, yy = np.meshgrid(np.linspace(0, 1000, 4), np.linspace(0, 1000, 3))
+    with pytest.raises(ValueError, match=r"xs must be .* 1-d; got shape \(3, 4\)"):
+        model.predict_grid(xx, yy)
     with pytest.raises(ValueError, match="mask_distance must be a positive"):
         model.predict_grid([1.0], [1.0], mask_distance=0)
     three = RMRegressor(n_components=20).fit(np.c_[X, X[:, :1]], y)

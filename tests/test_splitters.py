@@ -96,8 +96,8 @@ def test_balanced_folds_follow_the_shuffle_on_blocks_of_distinct_sizes(survey):
 @pytest.mark.parametrize(
     "params, match",
     [
-        ({}, "give spacing .* or shape"),
-        ({"spacing": 1.0, "shape": 2}, "not both"),
+        ({}, "got neither: give spacing .* or shape"),
+        ({"spacing": 1.0, "shape": 2}, "got both: .* not both"),
         ({"spacing": -1.0}, "spacing must be positive"),
         ({"shape": 2.5}, "shape must hold positive integers"),
         ({"spacing": 600.0, "n_splits": 5}, "4 blocks for n_splits=5"),

@@ -170,9 +170,11 @@ class BlockKFold(BaseCrossValidator):
         and its number of blocks per column, and X checked (a dask array
         stays one; its bounds are computed chunk by chunk)."""
         if (self.spacing is None) == (self.shape is None):
+            given = "neither" if self.spacing is None else "both"
             raise ValueError(
-                "BlockKFold needs the blocks' size: give spacing (their side, in "
-                "X's units) or shape (blocks per column), not both."
+                f"BlockKFold needs the blocks' size, and got {given}: give "
+                "spacing (their side, in X's units) or shape (blocks per "
+                "column), not both."
             )
         if hasattr(X, "map_blocks") and hasattr(X, "compute"):
             import dask

@@ -89,7 +89,8 @@ class BlendsTiles(PredictsRows):
             return mean if fill is None else fill.blended(X, mean)
 
         def predict_std(X):
-            return np.sqrt(self._blend(X, return_std=True)[1])
+            # In X's dtype, as the mean and a single model's std.
+            return np.sqrt(self._blend(X, return_std=True)[1]).astype(X.dtype)
 
         return predict_mean, predict_std if return_std else None
 

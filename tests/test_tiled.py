@@ -148,6 +148,15 @@ def test_a_column_the_rows_do_not_vary_in_is_tiled_once(flat):
     assert np.sqrt(np.mean((model.predict(X) - y) ** 2)) < 0.05
 
 
+def test_float32_rows_give_float32_predictions_and_std(survey):
+    X, y = survey
+    X32 = X.astype(np.float32)
+    tile = RMRegressor(n_components=100)
+    model = TiledRMR(tile, tile_size=6.0, random_state=0).fit(X32, y)
+    mean, std = model.predict(X32[:5], return_std=True)
+    assert mean.dtype == std.dtype == np.float32
+
+
 def test_multi_output_weights_and_compact(survey, tiled):
     X, y = survey
     Y = np.column_stack([y, 2 * y])

@@ -190,6 +190,26 @@ def test_the_walk_sees_the_largest_eigenvalue_of_a_centred_kernel():
     assert _largest_eigenvalue(np.zeros((100, 100))) == 0.0
 
 
+@pytest.mark.parametrize("n_rows", [100, 2000])
+def test_identical_rows_get_a_penalty_above_the_centrings_rounding(n_rows):
+    # Their centred features are rounding: penalties relative to its largest
+    # eigenvalue (1e-25) left no definite system, and the minimum-norm
+    # fallback's posterior std was 9.9 for targets of std 1. By LOO (few
+    # rows) and GCV (the statistics of many).
+    import warnings
+
+    from rmr_sklearn import RMRegressor
+
+    X = np.tile([[3.0, 4.0]], (n_rows, 1))
+    y = np.random.RandomState(0).normal(size=n_rows)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        model = RMRegressor(n_components=500, random_state=0).fit(X, y)
+        mean, std = model.predict(X[:1], return_std=True)
+    assert mean[0] == pytest.approx(y.mean())
+    assert std[0] == pytest.approx(y.std(), rel=0.02)
+
+
 def test_a_penalty_chosen_on_a_sample_of_rows_predicts_as_well_as_gcv():
     from rmr_sklearn import RMRegressor
 

@@ -122,7 +122,7 @@ def gcv_scores(stats, relative_alphas, fit_intercept, penalty_weights=None):
     with single_threaded_blas():
         eigenvalues, eigenvectors = np.linalg.eigh(gram)
     lam = np.clip(eigenvalues, 0.0, None)[:, None]
-    alphas = relative_alphas * max(float(lam[-1, 0]), np.finfo(np.float64).tiny)
+    alphas = relative_alphas * _penalty_scale(lam[-1, 0], np.trace(stats.gram))
     weights = (eigenvectors.T @ cross) ** 2  # (M, T)
     totals = _centred_totals(stats, fit_intercept)
     safe_totals = _nonzero_totals(totals)
@@ -168,6 +168,24 @@ def _centred_rows(S, Y, sample_weight, fit_intercept):
     A = (S - sample_weight @ S / total) * root[:, None]
     residual = (Y - sample_weight @ Y / total) * root[:, None]
     return A, residual, sample_weight / total
+
+
+def _penalty_scale(largest, total):
+    """What the relative penalties multiply: the centred Gram's largest
+    eigenvalue ``largest``, at least ``sqrt(eps)`` times the features' sum
+    of squares ``total``. Near that it is the rounding of the centring
+    (rows whose features are all alike: identical inputs), and penalties
+    relative to it were too small for a definite system (alpha 1e-25, a
+    minimum-norm fallback, and a posterior std of 9.9 for targets of std 1);
+    on rows that differ it is far above (features that vary at all hold
+    more than 1e-8 of their sum of squares)."""
+    floor = np.sqrt(np.finfo(np.float64).eps) * float(total)
+    return max(float(largest), floor, np.finfo(np.float64).tiny)
+
+
+def _sum_of_squares(S, sample_weight):
+    """The weighted sum of squares of the features S (n, M)."""
+    return float(sample_weight @ np.einsum("ij,ij->i", S, S))
 
 
 def _nonzero_totals(totals):
@@ -216,7 +234,9 @@ def loo_scores(S, Y, sample_weight, relative_alphas, fit_intercept):
         eigenvalues, vectors = np.linalg.eigh(A @ A.T if dual else A.T @ A)
         basis = vectors if dual else A @ vectors
     eigenvalues = np.clip(eigenvalues, 0.0, None)
-    alphas = relative_alphas * max(float(eigenvalues[-1]), np.finfo(np.float64).tiny)
+    alphas = relative_alphas * _penalty_scale(
+        eigenvalues[-1], _sum_of_squares(S, sample_weight)
+    )
     projections = basis.T @ residual  # (k, T)
     # The hat matrix of each penalty is basis diag(share) basisᵀ; all the
     # penalties at once, as two products (a loop of matrix-vector products
@@ -321,7 +341,9 @@ def loo_walk(S, Y, sample_weight, relative_alphas, fit_intercept, near):
     A, residual, intercept_leverage = _centred_rows(S, Y, sample_weight, fit_intercept)
     dual = A.shape[0] <= A.shape[1]
     system = A @ A.T if dual else A.T @ A
-    alphas = relative_alphas * max(_largest_eigenvalue(system), np.finfo(float).tiny)
+    alphas = relative_alphas * _penalty_scale(
+        _largest_eigenvalue(system), _sum_of_squares(S, sample_weight)
+    )
     totals = _nonzero_totals(np.sum(residual**2, axis=0))
     scores = {}
 

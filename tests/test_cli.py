@@ -202,6 +202,50 @@ def test_predict_without_std_from_a_compact_model(fitted, tmp_path, capsys):
     assert np.loadtxt(tmp_path / "p.txt").shape == (2000, 3)
 
 
+@pytest.mark.parametrize("layout", ["two columns", "header x y", "some z missing"])
+def test_predict_at_points_without_z(fitted, tmp_path, capsys, layout):
+    # The points to predict at have no elevation: predict there, and give
+    # the RMSE only where the file has a z.
+    points, models = fitted
+    xy, z = _terrain(40, seed=3)
+    query = tmp_path / ("q.csv" if layout == "header x y" else "q.xyz")
+    if layout == "two columns":
+        np.savetxt(query, xy)
+    elif layout == "header x y":
+        np.savetxt(query, xy, delimiter=",", header="x,y", comments="")
+    else:
+        z[::2] = np.nan
+        np.savetxt(query, np.column_stack([xy, z]))
+    out_path = tmp_path / "p.xyz"
+    status, out, err = _run(
+        capsys, "predict", models["full.skops"], query, "-o", out_path
+    )
+    assert status == 0, err
+    expected = load_model(models["full.skops"]).predict(xy)
+    np.testing.assert_allclose(np.loadtxt(out_path)[:, 2], expected, rtol=1e-9)
+    if layout == "some z missing":
+        assert "at the 20 points that have one" in out
+    else:
+        assert "RMSE:         none: the file has no z to compare with" in out
+    status, _, err = _run(
+        capsys,
+        "predict",
+        models["full.skops"],
+        query,
+        "-o",
+        out_path,
+        "--force",
+        "--columns",
+        "0",
+        "1",
+    )
+    assert status == 0, err
+    # A fit needs the z.
+    status, _, err = _run(capsys, "fit", query, "-o", tmp_path / "m.skops", *FAST)
+    if layout != "some z missing":
+        assert status == 2 and "need" in err
+
+
 def test_grid_to_every_format(fitted, tmp_path, capsys):
     tifffile = pytest.importorskip("tifffile")
     pytest.importorskip("matplotlib")

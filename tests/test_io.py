@@ -106,7 +106,8 @@ def test_read_xyz_columns_override_by_position_or_name(tmp_path):
     [
         (("x", "y", "z"), "no header line"),
         ((0, 1, 3), "has 3 columns"),
-        ((0, 1), "three columns"),
+        ((0, 1), "3 columns"),
+        ((0, 1, 0), "a different column for each"),
     ],
 )
 def test_read_xyz_bad_columns(tmp_path, columns, message):
@@ -145,6 +146,39 @@ def test_read_xyz_nan_rows_raise_or_are_dropped(tmp_path):
     only_nan = _write_text(tmp_path / "nan.xyz", "1 2 nan\n")
     with pytest.raises(ValueError, match="no points without NaN"):
         read_xyz(only_nan, drop_nan=True)
+
+
+def test_read_xyz_infinite_values_are_refused(tmp_path):
+    path = _write_text(tmp_path / "cloud.xyz", "1 2 3\n4 inf 6\n7 8 -inf\n")
+    with pytest.raises(ValueError, match="2 of 3 rows have an infinite x, y or z"):
+        read_xyz(path, drop_nan=True)
+
+
+def test_read_xyz_without_z_where_it_is_optional(tmp_path):
+    # The points to predict at: two columns, a header of x and y, or a z
+    # column with gaps, which drop_nan does not count.
+    xy = np.array([[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]])
+    for name, text in [
+        ("two.xyz", "1 2\n3 4\n5 6\n"),
+        ("header.csv", "y,x\n2,1\n4,3\n6,5\n"),
+        ("gaps.csv", "x,y,z\n1,2,\n3,4,7\n5,6,nan\n"),
+    ]:
+        path = _write_text(tmp_path / name, text)
+        cloud = read_xyz(path, z_optional=True)
+        np.testing.assert_array_equal(cloud.X, xy)
+        assert cloud.n_dropped == 0
+        if name == "gaps.csv":
+            np.testing.assert_array_equal(cloud.z, [np.nan, 7.0, np.nan])
+        else:
+            assert np.isnan(cloud.z).all()
+            with pytest.raises(ValueError, match="z"):
+                read_xyz(path)
+    two = tmp_path / "two.xyz"
+    np.testing.assert_array_equal(
+        read_xyz(two, columns=(1, 0), z_optional=True).X, xy[:, ::-1]
+    )
+    with pytest.raises(ValueError, match="x and y need two"):
+        read_xyz(_write_text(tmp_path / "one.xyz", "1\n2\n"), z_optional=True)
 
 
 @pytest.mark.parametrize(

@@ -110,7 +110,7 @@ def _predict(args):
     if args.std:
         check_std(model, args.model)
     set_threads(model, args.n_jobs)
-    points = read(args, args.points)
+    points = read(args, args.points, z_optional=True)
     start = time.perf_counter()
     result = model.predict(points.X, return_std=args.std)
     seconds = time.perf_counter() - start
@@ -123,17 +123,29 @@ def _predict(args):
     _write_table(args.output, np.column_stack(columns), names)
     if args.quiet:
         return
-    rmse = float(np.sqrt(np.mean((z_pred - points.z) ** 2)))
+    dropped = f" ({points.n_dropped} with NaN dropped)" if points.n_dropped else ""
     rows = [
-        ("points", f"{len(points.z)} from {points.path}"),
+        ("points", f"{len(points.z)} from {points.path}{dropped}"),
         ("predict time", f"{seconds:.2f} s"),
-        ("RMSE", f"{rmse:.4g} against the file's z"),
+        ("RMSE", _rmse_line(z_pred, points.z)),
     ]
     if args.std:
         rows.append(("mean std", f"{float(np.mean(z_std)):.4g}"))
         rows.append(("std", std_kind(model)))
     rows.append(("written", f"{args.output} ({' '.join(names)})"))
     print_table(rows)
+
+
+def _rmse_line(z_pred, z):
+    """The predictions' RMSE against the file's z where it has one."""
+    known = np.isfinite(z)
+    if not known.any():
+        return "none: the file has no z to compare with"
+    rmse = float(np.sqrt(np.mean((z_pred[known] - z[known]) ** 2)))
+    if known.all():
+        return f"{rmse:.4g} against the file's z"
+    n_known = int(known.sum())
+    return f"{rmse:.4g} against the file's z, at the {n_known} points that have one"
 
 
 def _write_table(path, table, names):

@@ -158,20 +158,32 @@ def _choices(name):
 _REQUIRED = {"required": True, "default": argparse.SUPPRESS}
 
 
-def _reading(sub):
-    sub.add_argument(
-        "--columns",
-        nargs=3,
-        metavar=("X", "Y", "Z"),
-        type=_column,
-        help="for text point files: the x, y and z columns, as 0-based "
-        "positions or header names (default: the columns a header names x, "
-        "y and z, else the first three)",
-    )
+def _reading(sub, z_optional=False):
+    if z_optional:
+        sub.add_argument(
+            "--columns",
+            nargs="+",
+            metavar="COLUMN",
+            type=_column,
+            help="for text point files: the x and y columns, and z if the file "
+            "has one, as 0-based positions or header names (default: the "
+            "columns a header names x, y and z, else the first three, or two)",
+        )
+    else:
+        sub.add_argument(
+            "--columns",
+            nargs=3,
+            metavar=("X", "Y", "Z"),
+            type=_column,
+            help="for text point files: the x, y and z columns, as 0-based "
+            "positions or header names (default: the columns a header names x, "
+            "y and z, else the first three)",
+        )
+    axes = "x or y" if z_optional else "x, y or z"
     sub.add_argument(
         "--drop-nan",
         action="store_true",
-        help="drop points with a NaN or missing x, y or z instead of refusing the file",
+        help=f"drop points with a NaN or missing {axes} instead of refusing the file",
     )
 
 
@@ -356,7 +368,11 @@ def _fit_options(fit):
 
 def _predict_options(predict):
     _model_file(predict)
-    predict.add_argument("points", help="the point file (its z is used for the RMSE)")
+    predict.add_argument(
+        "points",
+        help="the point file: x and y, and z when there is one (its RMSE is "
+        "then printed)",
+    )
     _output(
         predict, "OUT", "file to write: .xyz or .txt (spaces), .csv (commas) or .npy"
     )
@@ -367,7 +383,7 @@ def _predict_options(predict):
         "with rmr fit --keep-stats; costs about n_points * M**2 operations, "
         "like summing a fit's statistics)",
     )
-    _reading(predict)
+    _reading(predict, z_optional=True)
     _threads(predict)
     _quiet(predict, "summary")
 

@@ -143,16 +143,25 @@ def _same_file(a, b):
         return os.path.realpath(a) == os.path.realpath(b)
 
 
-def read(args, path):
-    """The point file ``path``, read with the command's reading options."""
+def read(args, path, *, z_optional=False):
+    """The point file ``path``, read with the command's reading options; a
+    text file without z too with ``z_optional`` (its z NaN)."""
     kwargs = {"drop_nan": args.drop_nan}
+    is_text = Path(path).suffix.lower() in _TEXT_POINT_SUFFIXES
     if args.columns is not None:
-        if Path(path).suffix.lower() not in _TEXT_POINT_SUFFIXES:
+        if not is_text:
             raise UsageError(
                 "--columns applies to text point files "
                 f"({', '.join(_TEXT_POINT_SUFFIXES)}); {path!r} is not one."
             )
+        if len(args.columns) not in (2, 3):
+            raise UsageError(
+                f"--columns takes the x and y columns, and z if there is one; got "
+                f"{len(args.columns)}."
+            )
         kwargs["columns"] = args.columns
+    if z_optional and is_text:
+        kwargs["z_optional"] = True
     return read_points(path, **kwargs)
 
 

@@ -38,7 +38,8 @@ class PointCloud:
     X : ndarray of shape (n_points, 2)
         Coordinates x and y, float64.
     z : ndarray of shape (n_points,)
-        Elevations, float64.
+        Elevations, float64; NaN where a text file read with
+        ``z_optional=True`` has none.
     crs : str or None
         What the file says about its coordinate reference system: a WKT string,
         ``"EPSG:nnnn"``, or None. A ``.prj`` file beside the point file (same
@@ -107,7 +108,7 @@ def read_points(path, **kwargs):
     return dispatch(path, _READERS, "point file")(path, **kwargs)
 
 
-def read_xyz(path, *, columns=None, drop_nan=False):
+def read_xyz(path, *, columns=None, drop_nan=False, z_optional=False):
     """Read a text point file: one point per line, x, y and z in columns.
 
     The delimiter and an optional header line are detected from the first 20
@@ -125,6 +126,8 @@ def read_xyz(path, *, columns=None, drop_nan=False):
       north, northing, lat, latitude (y) and elevation, elev, height, alt,
       altitude (z). Otherwise, and when the header names none of these, the
       first three columns are x, y and z. Further columns are ignored.
+    - With ``z_optional``, a file of x and y alone (two columns, or a header
+      that names no z) is read too, its z NaN: the points to predict at.
 
     Parameters
     ----------
@@ -132,10 +135,13 @@ def read_xyz(path, *, columns=None, drop_nan=False):
         A ``.xyz``, ``.txt`` or ``.csv`` file.
     columns : sequence of three int or str, default=None
         The x, y and z columns, as 0-based positions or header names; this
-        overrides the rules above.
+        overrides the rules above. With ``z_optional``, two give x and y.
     drop_nan : bool, default=False
         Drop rows whose x, y or z is NaN or missing, counting them in
         ``n_dropped``, instead of raising.
+    z_optional : bool, default=False
+        Read a file without z (see above), and let a row's z be NaN or
+        missing: only a NaN x or y counts for ``drop_nan``.
 
     Returns
     -------
@@ -148,8 +154,9 @@ def read_xyz(path, *, columns=None, drop_nan=False):
     FileNotFoundError
         If there is no file at ``path``.
     ValueError
-        If the file has no data rows, fewer than three columns, a value that is
-        not a number, or rows with NaN and ``drop_nan`` is False.
+        If the file has no data rows, fewer than three columns (two with
+        ``z_optional``), a value that is not a number or infinite, or rows
+        with NaN and ``drop_nan`` is False.
 
     See Also
     --------
@@ -171,14 +178,15 @@ def read_xyz(path, *, columns=None, drop_nan=False):
     import pandas as pd
 
     path = _point_file(path)
-    layout = _sniff_text(path)
-    positions = _column_positions(columns, layout, path)
+    layout = _sniff_text(path, 2 if z_optional else 3)
+    positions = _column_positions(columns, layout, path, z_optional)
+    read = [position for position in positions if position is not None]
     options = dict(
         sep=layout.sep,
         decimal=layout.decimal,
         header=None,
         skiprows=layout.skiprows,
-        usecols=sorted(set(positions)),
+        usecols=sorted(set(read)),
         comment="#",
         index_col=False,
         engine="c",
@@ -193,9 +201,14 @@ def read_xyz(path, *, columns=None, drop_nan=False):
             "and delimiters."
         ) from exc
     except ValueError as exc:
-        raise ValueError(_non_number_message(path, options, positions, exc)) from exc
-    x, y, z = (table[position].to_numpy() for position in positions)
-    return _point_cloud(path, "xyz", x, y, z, crs=None, drop_nan=drop_nan)
+        raise ValueError(_non_number_message(path, options, read, exc)) from exc
+    x, y, z = (
+        np.full(len(table), np.nan) if position is None else table[position].to_numpy()
+        for position in positions
+    )
+    return _point_cloud(
+        path, "xyz", x, y, z, crs=None, drop_nan=drop_nan, z_optional=z_optional
+    )
 
 
 def read_las(path, *, drop_nan=False):
@@ -360,8 +373,9 @@ def _point_file(path):
     return path
 
 
-def _sniff_text(path):
-    """The delimiter, decimal mark and header of a text point file."""
+def _sniff_text(path, min_columns=3):
+    """The delimiter, decimal mark and header of a text point file of at
+    least ``min_columns`` columns."""
     sample = []  # (physical line number, text without comment)
     with open(path, encoding="utf-8-sig", errors="replace") as f:
         for number, line in enumerate(f, 1):
@@ -387,13 +401,14 @@ def _sniff_text(path):
     if is_header and len(sample) == 1:
         raise ValueError(f"{path} has a header line but no data rows.")
     n_columns = len(_fields(sample[1][1], sep)) if is_header else len(first)
-    if n_columns < 3:
+    if n_columns < min_columns:
         line = sample[1][0] if is_header else sample[0][0]
         name = {"\t": "tab", r"\s+": "whitespace"}.get(sep, repr(sep))
+        needed = "x, y and z need three" if min_columns == 3 else "x and y need two"
         raise ValueError(
             f"{path} has {n_columns} column(s) on line {line} (delimiter: "
-            f"{name}); x, y and z need three. Separate the values by commas, "
-            "semicolons, tabs or spaces."
+            f"{name}); {needed}. Add the missing column, or separate the values "
+            "by commas, semicolons, tabs or spaces if they are there."
         )
     return _TextLayout(
         sep=sep,
@@ -424,28 +439,35 @@ def _column_name(name):
     return re.sub(r"\s*[(\[].*$", "", name)
 
 
-def _column_positions(columns, layout, path):
-    """The 0-based positions of x, y and z."""
+def _column_positions(columns, layout, path, z_optional=False):
+    """The 0-based positions of x, y and z (z None: a file without one, read
+    with ``z_optional``)."""
     names = None if layout.names is None else [_column_name(n) for n in layout.names]
+    first = (0, 1, 2 if layout.n_columns > 2 else None)
     if columns is None:
         if names is None:
-            return (0, 1, 2)
+            return first
         found = {
             axis: next((i for i, n in enumerate(names) if n in aliases), None)
             for axis, aliases in _AXIS_NAMES.items()
         }
         missing = [axis for axis, i in found.items() if i is None]
         if len(missing) == 3:
-            return (0, 1, 2)
+            return first
+        if z_optional and missing == ["z"]:
+            return found["x"], found["y"], None
         if missing:
             raise ValueError(
                 f"{path}: the header {layout.names} names no {' or '.join(missing)} "
                 "column; pass columns=(x, y, z) as header names or positions."
             )
         return tuple(found.values())
-    if isinstance(columns, str) or len(columns) != 3:
+    sizes = (2, 3) if z_optional else (3,)
+    if isinstance(columns, str) or len(columns) not in sizes:
+        what = "x and y, and z when there is one" if z_optional else "x, y and z"
         raise ValueError(
-            f"columns must give three columns, x, y and z; got {columns!r}."
+            f"columns must give {' or '.join(map(str, sizes))} columns, {what}; got "
+            f"{columns!r}."
         )
     positions = []
     for column in columns:
@@ -467,7 +489,12 @@ def _column_positions(columns, layout, path):
                 f"{path} has {layout.n_columns} columns (0 to "
                 f"{layout.n_columns - 1}); column {column!r} is not one of them."
             )
-    return tuple(positions)
+    if len(set(positions)) < len(positions):
+        raise ValueError(
+            f"columns must name a different column for each of x, y and z; got "
+            f"{columns!r}."
+        )
+    return (*positions, None)[:3]
 
 
 def _non_number_message(path, options, positions, error):
@@ -583,16 +610,23 @@ def _las_crs(vlrs):
     return None
 
 
-def _point_cloud(path, fmt, x, y, z, *, crs, drop_nan):
-    """The NaN rule and the result, shared by the readers."""
+def _point_cloud(path, fmt, x, y, z, *, crs, drop_nan, z_optional=False):
+    """The NaN and infinity rules and the result, shared by the readers."""
     X = np.column_stack([x, y]).astype(np.float64, copy=False)
     z = np.array(z, dtype=np.float64)
-    nan = np.isnan(X).any(axis=1) | np.isnan(z)
+    infinite = int((np.isinf(X).any(axis=1) | np.isinf(z)).sum())
+    if infinite:
+        raise ValueError(
+            f"{path}: {infinite} of {len(z)} rows have an infinite x, y or z; "
+            "remove them or set them to NaN."
+        )
+    nan = np.isnan(X).any(axis=1) | (False if z_optional else np.isnan(z))
     n_dropped = int(nan.sum())
     if n_dropped and not drop_nan:
+        axes = "x or y" if z_optional else "x, y or z"
         raise ValueError(
-            f"{path}: {n_dropped} of {len(z)} rows have a NaN or missing x, y or "
-            "z; pass drop_nan=True to drop them."
+            f"{path}: {n_dropped} of {len(z)} rows have a NaN or missing {axes}; "
+            "pass drop_nan=True to drop them."
         )
     if n_dropped == len(z):
         raise ValueError(f"{path} has no points without NaN.")

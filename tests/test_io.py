@@ -294,6 +294,28 @@ def test_read_las_errors(tmp_path):
         read_las(tmp_path / "nowhere.las")
 
 
+@pytest.mark.parametrize("suffix", [".las", ".laz"])
+def test_a_truncated_las_file_says_so(tmp_path, suffix):
+    # Its points' buffer ends before the count its header gives: numpy's
+    # and lazrs' errors, as a ValueError naming the file.
+    if suffix == ".laz":
+        pytest.importorskip("lazrs")
+    rng = np.random.RandomState(0)
+    points = np.column_stack(
+        [rng.uniform(0, 1000, (5000, 2)), rng.uniform(0, 50, 5000)]
+    )
+    points += [500000.0, 4100000.0, 0.0]
+    whole = _write_las(
+        tmp_path / f"whole{suffix}", version="1.4", point_format=6, points=points
+    )
+    cut = tmp_path / f"cut{suffix}"
+    cut.write_bytes(whole.read_bytes()[: whole.stat().st_size // 2])
+    with pytest.raises(
+        ValueError, match=r"cut\..*\(truncated or damaged.* 5000 points"
+    ):
+        read_las(cut)
+
+
 def _vertices(points=POINTS, names=("x", "y", "z")):
     return np.array(
         [tuple(row) for row in points], dtype=[(name, "f8") for name in names]

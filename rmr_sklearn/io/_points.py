@@ -263,6 +263,7 @@ def read_las(path, *, drop_nan=False):
     """
     laspy = require("laspy", "las", "read_las")
     path = _point_file(path)
+    n_points = None
     try:
         with laspy.open(path) as reader:
             header = reader.header
@@ -271,11 +272,24 @@ def read_las(path, *, drop_nan=False):
                     f"{path} is compressed (LAZ) and laspy has no LAZ backend; "
                     'install one with pip install "rmr_sklearn[las]".'
                 )
-            if header.point_count == 0:
-                raise ValueError(f"{path} has no points.")
-            xyz = reader.read().xyz
+            n_points = header.point_count
+            xyz = reader.read().xyz if n_points else None
     except laspy.errors.LaspyException as exc:
         raise ValueError(f"{path} is not a readable LAS or LAZ file: {exc}") from exc
+    except Exception as exc:
+        # A file cut short: its points' buffer is smaller than the header
+        # says (numpy's ValueError), or the LAZ decoder runs out (lazrs').
+        if not isinstance(exc, ValueError) and not type(exc).__module__.startswith(
+            "lazrs"
+        ):
+            raise
+        announced = "" if n_points is None else f" the {n_points} points of"
+        raise ValueError(
+            f"{path} is not a readable LAS or LAZ file (truncated or damaged? it "
+            f"does not hold{announced} its header): {exc}"
+        ) from exc
+    if not n_points:
+        raise ValueError(f"{path} has no points.")
     crs = _las_crs([*header.vlrs, *(header.evlrs or [])])
     fmt = "laz" if header.are_points_compressed else "las"
     return _point_cloud(

@@ -682,8 +682,10 @@ def test_user_errors_about_options(tmp_path, capsys):
     _assert_user_error(capsys, ["fit", xyz], "required", "--output")
     _assert_user_error(capsys, ["fit", xyz, "-o", model, "--bogus"], "--bogus")
     _assert_user_error(
-        capsys, ["fit", xyz, "-o", model, "--n-components", 0], "n_components"
+        capsys, ["fit", xyz, "-o", model, "--n-components", 0], "--n-components"
     )
+    _assert_user_error(capsys, ["fit", xyz, "-o", model, "--n-jobs", 0], "--n-jobs")
+    _assert_user_error(capsys, ["fit", xyz, "-o", model, "--seed", -1], "--seed")
     _assert_user_error(
         capsys, ["fit", xyz, "-o", model, "--weight-scale", -1], "--weight-scale"
     )

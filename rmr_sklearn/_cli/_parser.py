@@ -127,6 +127,38 @@ def _mask_distance(text):
     return _positive(text)
 
 
+def _integer(text):
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+
+
+def _positive_integer(text):
+    value = _integer(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be 1 or more; got {text!r}")
+    return value
+
+
+def _seed(text):
+    value = _integer(text)
+    if not 0 <= value < 2**32:
+        raise argparse.ArgumentTypeError(
+            f"must be a whole number from 0 to 2**32 - 1; got {text!r}"
+        )
+    return value
+
+
+def _n_jobs(text):
+    value = _integer(text)
+    if value == 0:
+        raise argparse.ArgumentTypeError(
+            "0 threads cannot run anything: give N >= 1, or -1 for all cores"
+        )
+    return value
+
+
 def _column(text):
     return int(text) if text.isdigit() else text
 
@@ -191,7 +223,7 @@ def _threads(sub):
     sub.add_argument(
         "--n-jobs",
         metavar="N",
-        type=int,
+        type=_n_jobs,
         default=-1,
         help="threads to use (-1: all cores)",
     )
@@ -204,7 +236,7 @@ def _model_options(sub, *, tiled_default=False):
     sub.add_argument(
         "--n-components",
         metavar="M",
-        type=int,
+        type=_positive_integer,
         default=None,
         help=f"mapping dimension M (the model holds about M numbers, its "
         f"statistics M**2; default {defaults['n_components']}, or "
@@ -318,7 +350,7 @@ def _fit_options(fit):
         "--seed",
         "--random-state",
         dest="seed",
-        type=int,
+        type=_seed,
         default=0,
         help="seed of the random mapping",
     )
@@ -466,7 +498,7 @@ def _demo_options(demo):
     )
     _threads(demo)
     demo.add_argument(
-        "--seed", type=int, default=0, help="seed of the split and the mapping"
+        "--seed", type=_seed, default=0, help="seed of the split and the mapping"
     )
     _quiet(demo, "progress bar")
 

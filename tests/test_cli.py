@@ -562,9 +562,31 @@ def test_a_failed_write_keeps_the_file_it_was_to_replace(
 
     monkeypatch.setattr(np, "savetxt", full_disk)
     argv = ["predict", models["full.skops"], points, "-o", table, "--force"]
-    _assert_user_error(capsys, argv, "No space left on device")
+    # It names the file it could not write.
+    _assert_user_error(capsys, argv, "No space left on device", "p.xyz")
     assert table.read_text() == "keep me\n"
     assert os.listdir(tmp_path) == ["p.xyz"]
+
+
+def test_a_folder_that_takes_no_file_is_refused_before_the_fit(
+    tmp_path, capsys, monkeypatch
+):
+    # A read-only folder (root writes anywhere, so its refusal is played):
+    # found before the fit, not after it.
+    from rmr_sklearn._cli import _steps
+
+    points = _write_xyz(tmp_path / "cloud.xyz", n=200)
+
+    def read_only(*args, **kwargs):
+        raise OSError(errno.EROFS, "Read-only file system")
+
+    def no_fit(*args, **kwargs):
+        raise AssertionError("the fit ran")
+
+    monkeypatch.setattr(_steps.tempfile, "mkstemp", read_only)
+    monkeypatch.setattr(RMRegressor, "fit", no_fit)
+    argv = ["fit", points, "-o", tmp_path / "m.skops", *FAST]
+    _assert_user_error(capsys, argv, "takes no new file", "Read-only file system")
 
 
 # -- pickles --------------------------------------------------------------------

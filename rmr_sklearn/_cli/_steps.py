@@ -2,6 +2,7 @@
 loading a model, building the regressor."""
 
 import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -115,14 +116,16 @@ def check_suffix(path, suffixes, what):
 
 
 def check_outputs(outputs, inputs, *, force):
-    """Refuse, before any work, to write into a missing folder, over one of the
-    command's inputs, or over an existing file without ``force`` (``--force``)."""
+    """Refuse, before any work, to write into a missing folder or one that
+    takes no new file, over one of the command's inputs, or over an existing
+    file without ``force`` (``--force``)."""
     for output in outputs:
         folder = Path(output).resolve().parent
         if not folder.is_dir():
             raise UsageError(
                 f"cannot write {str(output)!r}: there is no folder {str(folder)!r}."
             )
+        _check_writable(output, folder)
         for source in inputs:
             if _same_file(output, source):
                 raise UsageError(
@@ -134,6 +137,21 @@ def check_outputs(outputs, inputs, *, force):
                 f"{str(output)!r} exists; pass --force to replace it, or choose "
                 "another output."
             )
+
+
+def _check_writable(output, folder):
+    """Whether ``folder`` takes a new file, as the safe write of ``output``
+    needs (a temporary file beside it, then renamed): found before a long
+    fit rather than after it."""
+    try:
+        descriptor, probe = tempfile.mkstemp(prefix=".rmr-", dir=folder)
+    except OSError as exc:
+        raise UsageError(
+            f"cannot write {str(output)!r}: the folder {str(folder)!r} takes no "
+            f"new file ({exc.strerror}); choose another output folder."
+        ) from None
+    os.close(descriptor)
+    os.unlink(probe)
 
 
 def _same_file(a, b):

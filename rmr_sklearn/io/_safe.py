@@ -81,9 +81,11 @@ def atomic_write(path, mode="wb", **kwargs):
             os.fsync(f.fileno())
         _keep_mode(target, temporary)
         os.replace(temporary, target)
-    except BaseException:
+    except BaseException as exc:
         with suppress(OSError):  # never hide the error that got us here
             os.unlink(temporary)
+        if isinstance(exc, OSError) and exc.filename is None:
+            exc.filename = str(path)  # a full disk says which file it stopped
         raise
 
 

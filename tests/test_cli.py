@@ -981,6 +981,23 @@ def test_fit_tiled_info_and_grid_with_std(tmp_path, capsys):
     assert grid.shape == std.shape and np.nanmin(std) > 0
 
 
+def test_a_tiled_model_of_few_points_is_the_coarse_models(tmp_path, capsys):
+    # No tile holds points enough for a model of its own: the summary and
+    # info give the coarse model's choices (info failed, the scale was blank).
+    points = _write_xyz(tmp_path / "few.xyz", n=20)
+    model_path = tmp_path / "few.skops"
+    status, out, err = _run(capsys, "fit", points, "-o", model_path, "--tiled")
+    assert status == 0, err
+    model = load_model(model_path)
+    assert model.n_tiles_ == 0
+    scale = f"{model.coarse_.weight_scale_:.4g}"
+    assert f"weight_scale {scale} (the coarse model's)" in out
+    status, out, err = _run(capsys, "info", model_path)
+    assert status == 0, err
+    assert f"weight_scale_:   {scale}" in out
+    assert "in the coarse model, which every tile uses" in out
+
+
 def test_demo_fits_a_tiled_model_and_prints_linear_griddata(tmp_path, capsys):
     path = _write_xyz(tmp_path / "cloud.xyz", n=3000)
     results = demo(["demo", "--data", str(path), "--tile-size", "500"])

@@ -20,6 +20,7 @@ from rmr_sklearn._cli._steps import (
     load,
     model_summary,
     point_spacing,
+    predicting_models,
     read,
     regressor,
     set_threads,
@@ -228,7 +229,8 @@ def _tiled_info(args, model):
     fmt = "skops" if Path(args.model).suffix.lower() == ".skops" else "pickle"
     source = getattr(model, "point_cloud_", None) or {}
     box = np.asarray(model.domain_)
-    models = [tile for tile in model.tiles_ if tile is not None]
+    models = predicting_models(model)
+    per = "per tile" if model.n_tiles_ else "in the coarse model, which every tile uses"
     sizes = sorted({tile.mapping_.weights_.shape[0] for tile in models})
     scales = sorted({round(tile.weight_scale_, 4) for tile in models})
     alphas = [tile.alpha_ for tile in models]
@@ -250,11 +252,11 @@ def _tiled_info(args, model):
             ),
             (
                 "n_components",
-                f"{', '.join(map(str, sizes))} per tile, {model.n_coefficients_} "
+                f"{', '.join(map(str, sizes))} {per}, {model.n_coefficients_} "
                 "coefficients in all",
             ),
             ("weight_scale_", ", ".join(f"{scale:.4g}" for scale in scales)),
-            ("alpha_", f"{min(alphas):.4g} to {max(alphas):.4g} (per tile)"),
+            ("alpha_", f"{min(alphas):.4g} to {max(alphas):.4g} ({per})"),
             ("hole fill", _fill_line(getattr(model, "hole_fill_", None))),
             (
                 "domain_",

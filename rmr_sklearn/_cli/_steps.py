@@ -55,15 +55,23 @@ def _n_components(args, default):
     return default if args.n_components is None else args.n_components
 
 
+def predicting_models(model):
+    """The RMRegressors that predict for a TiledRMR: its tiles' own, or, when
+    no tile had points enough for one, its coarse model alone."""
+    own = [tile for tile in model.tiles_ if tile is not None]
+    return own or [model.coarse_]
+
+
 def model_summary(model):
     """One line naming a fitted model and what it chose."""
     if hasattr(model, "tiling_"):
         shape = " x ".join(str(n) for n in model.tiling_.shape)
-        scales = {round(tile.weight_scale_, 4) for tile in model.tiles_ if tile}
+        scales = {round(tile.weight_scale_, 4) for tile in predicting_models(model)}
+        whose = "" if model.n_tiles_ else " (the coarse model's)"
         return (
             f"TiledRMR: {shape} tiles, {model.n_tiles_} with a model of their own, "
             f"{model.n_coefficients_} coefficients, weight_scale "
-            f"{', '.join(f'{s:.4g}' for s in sorted(scales))}"
+            f"{', '.join(f'{s:.4g}' for s in sorted(scales))}{whose}"
         )
     return (
         f"RMRegressor(n_components={model.mapping_.weights_.shape[0]}, "

@@ -136,7 +136,7 @@ class CalibratesPredictions:
         """Whether :meth:`calibrate` has calibrated the current fit: the std
         of ``predict(return_std=True)`` and ``predict_grid`` is then the
         calibrated one and :meth:`predict_interval` works; else the std is
-        the posterior's, which does not grow in holes."""
+        the posterior's, which in holes grows far less than the error."""
         check_is_fitted(self)
         return self._uncertainty_calibration() is not None
 

@@ -258,7 +258,7 @@ def test_grid_to_every_format(fitted, tmp_path, capsys):
     status, out, _ = _run(
         capsys, "grid", models["full.skops"], *common, "--std", "-o", tmp_path / "g.npy"
     )
-    assert status == 0 and "21 x 41 cells" in out
+    assert status == 0 and "21 rows (y) x 41 columns (x) of cells" in out
     np.testing.assert_allclose(np.load(tmp_path / "g.npy"), expected, rtol=1e-12)
     np.testing.assert_allclose(
         np.load(tmp_path / "g_std.npy"), expected_std, rtol=1e-10
@@ -707,6 +707,14 @@ def test_user_errors_about_options(tmp_path, capsys):
         capsys, ["fit", xyz, "-o", model, "--n-components", 0], "--n-components"
     )
     _assert_user_error(capsys, ["fit", xyz, "-o", model, "--n-jobs", 0], "--n-jobs")
+    # Options the model would ignore.
+    for options, words in [
+        (["--tiled", "--fill-holes"], "choose one"),
+        (["--tile-size", 100], "--tile-size sets the tiles of a --tiled model"),
+        (["--block-size", 100], "--block-size sets the spatial blocks"),
+    ]:
+        _assert_user_error(capsys, ["fit", xyz, "-o", model, *options], words)
+    _assert_user_error(capsys, ["demo", "--global", "--tile-size", 5], "--tile-size")
     _assert_user_error(capsys, ["fit", xyz, "-o", model, "--seed", -1], "--seed")
     _assert_user_error(
         capsys, ["fit", xyz, "-o", model, "--weight-scale", -1], "--weight-scale"
@@ -1005,5 +1013,14 @@ def test_demo_fits_a_tiled_model_and_prints_linear_griddata(tmp_path, capsys):
     assert "TiledRMR" in out and "linear griddata" in out
     assert np.isfinite(results["linear_rmse"]) and results["r2"] > 0.99
     single = demo(["demo", "--data", str(path), "--global", "--n-components", "300"])
-    assert "RMRegressor(n_components=300" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "RMRegressor(n_components=300" in out
     assert single["r2"] > 0.99
+    # The model's file against the points', whichever is larger.
+    smaller = single["cloud_bytes"] / single["model_bytes"]
+    assert smaller > 1 and f"({smaller:.3g} times smaller)" in out
+    few = _write_xyz(tmp_path / "few.xyz", n=40)
+    tiny = demo(["demo", "--data", str(few), "--global", "--n-components", "100"])
+    larger = tiny["model_bytes"] / tiny["cloud_bytes"]
+    out = capsys.readouterr().out
+    assert larger > 1 and f"({larger:.3g} times larger: few points for a model)" in out

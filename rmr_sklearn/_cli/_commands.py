@@ -12,6 +12,7 @@ from rmr_sklearn._cli._grid import grid_command
 from rmr_sklearn._cli._output import print_table, progress, size
 from rmr_sklearn._cli._steps import (
     MODEL_SUFFIXES,
+    check_model_options,
     check_outputs,
     check_std,
     check_suffix,
@@ -33,6 +34,7 @@ _TABLE_SUFFIXES = (".xyz", ".txt", ".csv", ".npy")
 
 
 def _fit(args):
+    check_model_options(args)
     check_suffix(args.output, MODEL_SUFFIXES, "the model file")
     check_outputs([args.output], [args.points], force=args.force)
     if Path(args.output).suffix.lower() == ".skops" and not find_spec("skops"):
@@ -58,8 +60,10 @@ def _fit(args):
         model.fit(X, points.z)
     seconds = time.perf_counter() - start
     if args.calibrate:
+        start = time.perf_counter()
         with progress(len(points.z), args.quiet, "calibrate"):
             model.calibrate(X, points.z)
+        calibrate_seconds = time.perf_counter() - start
     # A calibrated std multiplies the posterior's, which needs the statistics.
     if not (args.keep_stats or args.calibrate):
         model.compact()
@@ -86,6 +90,8 @@ def _fit(args):
         ("crs", short_crs(points.crs) or "unknown (none in the point file)"),
         ("fit time", f"{seconds:.2f} s"),
     ]
+    if args.calibrate:
+        rows.append(("calibrate time", f"{calibrate_seconds:.2f} s"))
     if args.fill_holes:
         rows.append(("chosen", _readable_params(model.best_params_)))
         rows += [

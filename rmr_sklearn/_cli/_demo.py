@@ -32,13 +32,19 @@ def demo(argv=None, *, args=None):
     from sklearn.metrics import mean_squared_error, r2_score
     from sklearn.model_selection import train_test_split
 
-    from rmr_sklearn._cli._output import print_table, progress
-    from rmr_sklearn._cli._steps import model_summary, read, regressor
+    from rmr_sklearn._cli._output import print_table, progress, size
+    from rmr_sklearn._cli._steps import (
+        check_model_options,
+        model_summary,
+        read,
+        regressor,
+    )
 
     if args is None:
         argv = list(argv or [])
         argv = argv if argv[:1] == ["demo"] else ["demo", *argv]
         args = parser("demo").parse_args(argv)
+    check_model_options(args)
     if args.data:
         points = read(args, args.data)
         X, y, source = points.X, points.z, args.data
@@ -81,13 +87,20 @@ def demo(argv=None, *, args=None):
             ("test R^2", f"{results['r2']:.4f}"),
             (
                 "model size",
-                f"{results['model_bytes'] / 1024:.1f} KiB pickled (compact), "
-                f"against {cloud_bytes / 2**20:.2f} MiB for the point cloud "
-                f"({cloud_bytes / results['model_bytes']:.0f}x smaller)",
+                f"{size(results['model_bytes'])} pickled (compact), against "
+                f"{size(cloud_bytes)} for the point cloud "
+                f"({_times(cloud_bytes, results['model_bytes'])})",
             ),
         ]
     )
     return results
+
+
+def _times(cloud_bytes, model_bytes):
+    """How many times smaller the model is than the points, or larger."""
+    if model_bytes <= cloud_bytes:
+        return f"{cloud_bytes / model_bytes:.3g} times smaller"
+    return f"{model_bytes / cloud_bytes:.3g} times larger: few points for a model"
 
 
 def _linear_rmse(X_train, y_train, X_test, y_test):

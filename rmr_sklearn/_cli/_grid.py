@@ -206,7 +206,11 @@ def grid_command(args):
     if args.quiet:
         return
     rows = [
-        ("grid", f"{ys.size} x {xs.size} cells at spacing {args.spacing:.10g}"),
+        (
+            "grid",
+            f"{ys.size} rows (y) x {xs.size} columns (x) of cells at spacing "
+            f"{args.spacing:.10g}",
+        ),
         ("region", f"x {xs[0]:.10g} to {xs[-1]:.10g}, y {ys[0]:.10g} to {ys[-1]:.10g}"),
         ("predict time", f"{seconds:.2f} s"),
     ]

@@ -25,11 +25,12 @@ class _Parser(argparse.ArgumentParser):
 
 
 class Formatter(argparse.ArgumentDefaultsHelpFormatter):
-    """Every option's help ends with its default; where that is None, the help
-    says in words what happens then, as "(default: ...)"."""
+    """Every option's help ends with its default; where the help says in
+    words what happens by default, as "(default: ...)", that instead of the
+    value (None, or the flag a pair of exclusive options sets)."""
 
     def _get_help_string(self, action):
-        if action.default is None and "(default: " in (action.help or ""):
+        if "(default: " in (action.help or ""):
             return action.help
         return super()._get_help_string(action)
 
@@ -239,10 +240,15 @@ def _model_options(sub, *, tiled_default=False):
         type=_positive_integer,
         default=None,
         help=f"mapping dimension M (the model holds about M numbers, its "
-        f"statistics M**2; default {defaults['n_components']}, or "
+        f"statistics M**2) (default: {defaults['n_components']}, or "
         f"{TILE_COMPONENTS} per tile)",
     )
     tiles = sub.add_mutually_exclusive_group()
+    chosen = "--tiled" if tiled_default else "--global"
+
+    def default(option):
+        return f" (default: {'this one' if option == chosen else chosen})"
+
     tiles.add_argument(
         "--tiled",
         dest="tiled",
@@ -250,22 +256,21 @@ def _model_options(sub, *, tiled_default=False):
         default=tiled_default,
         help="fit a TiledRMR: overlapping tiles of M features each, blended "
         "without seams, as many as one coefficient per three points needs "
-        "(the model for dense surveys)" + (" (the default)" if tiled_default else ""),
+        "(the model for dense surveys)" + default("--tiled"),
     )
     tiles.add_argument(
         "--global",
         dest="tiled",
         action="store_false",
-        help="fit one RMRegressor over the whole domain"
-        + ("" if tiled_default else " (the default)"),
+        default=tiled_default,
+        help="fit one RMRegressor over the whole domain" + default("--global"),
     )
     sub.add_argument(
         "--tile-size",
         metavar="S",
         type=_positive_or_auto,
-        default="auto",
         help="with --tiled: the side of the tiles in the coordinates' units "
-        "('auto': one coefficient per three points)",
+        "(default: auto, one coefficient per three points)",
     )
     sub.add_argument(
         "--weight-scale",

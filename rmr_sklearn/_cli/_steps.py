@@ -46,8 +46,31 @@ def regressor(args, **params):
         **{"sampling": "halton", **params},
     )
     return TiledRMR(
-        tile, tile_size=args.tile_size, n_jobs=args.n_jobs, random_state=args.seed
+        tile,
+        tile_size="auto" if args.tile_size is None else args.tile_size,
+        n_jobs=args.n_jobs,
+        random_state=args.seed,
     )
+
+
+def check_model_options(args):
+    """Refuse options that the model the command fits would ignore."""
+    tiled, fill_holes = args.tiled, getattr(args, "fill_holes", False)
+    if tiled and fill_holes:
+        raise UsageError(
+            "--fill-holes fits one RMRegressorCV over the whole domain and "
+            "--tiled a TiledRMR: choose one (drop --tiled, or --fill-holes)."
+        )
+    if args.tile_size is not None and not tiled:
+        raise UsageError(
+            "--tile-size sets the tiles of a --tiled model; add --tiled, or drop "
+            "--tile-size."
+        )
+    if getattr(args, "block_size", None) is not None and not fill_holes:
+        raise UsageError(
+            "--block-size sets the spatial blocks of --fill-holes; add "
+            "--fill-holes, or drop --block-size."
+        )
 
 
 def _n_components(args, default):
@@ -237,8 +260,8 @@ def std_kind(model):
     if getattr(model, "is_calibrated", False):
         return "calibrated out of sample (rmr fit --calibrate)"
     return (
-        "the posterior's, not calibrated: it does not grow in holes "
-        "(rmr fit --calibrate calibrates it)"
+        "the posterior's, not calibrated: in holes it grows far less than the "
+        "error (rmr fit --calibrate calibrates it)"
     )
 
 

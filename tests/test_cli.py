@@ -321,10 +321,20 @@ def test_grid_calibrated_std_and_interval_bounds(fitted, tmp_path, capsys):
     assert std.shape == grid.shape and np.all(std > 0)
     corners = load_model(model).predict_interval(load_model(model).domain_.T)
     assert np.all(corners[0] < corners[1])
-    # Without --calibrate there are no intervals to write.
-    argv = ["grid", models["full.skops"], "--spacing", 50, "-o", tmp_path / "h.npy"]
-    _assert_user_error(capsys, [*argv, "--interval", 0.9], "--calibrate")
+    # Without --calibrate there are no intervals to write, compact or not:
+    # the message names --calibrate, not the statistics.
+    for name, extra in (("full.skops", []), ("compact.pkl", ["--allow-pickle"])):
+        argv = ["grid", models[name], "--spacing", 50, "-o", tmp_path / "h.npy", *extra]
+        _assert_user_error(capsys, [*argv, "--interval", 0.9], "rmr fit --calibrate")
     _assert_user_error(capsys, [*argv, "--interval", 1.5], "between 0 and 1")
+    # A compact model calibrated after compact() (on the distance alone)
+    # gives both.
+    xy, z = _terrain()
+    compact = load_model(models["full.skops"]).compact().calibrate(xy, z)
+    save_model(compact, tmp_path / "small.skops")
+    argv = ["grid", tmp_path / "small.skops", "--spacing", 50, "-o", tmp_path / "s.npy"]
+    status, _, err = _run(capsys, *argv, "--std", "--interval", 0.9)
+    assert status == 0, err
 
 
 def test_a_grid_outside_the_domain_warns_on_one_line(fitted, tmp_path, capsys):

@@ -161,6 +161,11 @@ def grid_command(args):
             f"{args.model} holds a model of {model.n_features_in_} input columns; "
             "a grid needs one of x and y."
         )
+    if args.interval is not None and not model.is_calibrated:
+        raise UsageError(
+            f"{args.model} holds a model that was not calibrated; fit it with "
+            "rmr fit --calibrate to write --interval bounds."
+        )
     if args.std or args.interval is not None:
         check_std(model, args.model)
     set_threads(model, args.n_jobs)
@@ -190,15 +195,9 @@ def grid_command(args):
         grids.append(_std_in_pieces(model, xs, ys, masked, args.quiet, args.prog))
         std_seconds = time.perf_counter() - start
     if args.interval is not None:
-        try:
-            grids += model.predict_grid_interval(
-                xs, ys, coverage=args.interval, mask_distance=mask_distance
-            )
-        except ValueError as exc:
-            raise UsageError(
-                f"{args.model} holds a model that was not calibrated; fit it with "
-                "rmr fit --calibrate to write --interval bounds."
-            ) from exc
+        grids += model.predict_grid_interval(
+            xs, ys, coverage=args.interval, mask_distance=mask_distance
+        )
     crs = (getattr(model, "point_cloud_", None) or {}).get("crs")
     is_geotiff = Path(args.output).suffix.lower() in (".tif", ".tiff")
     for path, grid in zip(outputs, grids, strict=True):

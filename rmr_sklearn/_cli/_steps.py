@@ -248,11 +248,20 @@ def is_compact(model):
 
 
 def check_std(model, path):
-    if is_compact(model):
+    """Refuse --std for a model that cannot give one: a compact model, unless
+    a calibration made after compact() gives it from the distance alone
+    (asked of it at one point, the domain's centre)."""
+    if not is_compact(model):
+        return
+    centre = np.asarray(model.domain_, dtype=np.float64).mean(axis=1)[None, :]
+    try:
+        model.predict(centre, return_std=True)
+    except ValueError:
         raise UsageError(
             f"{path} is a compact model (rmr fit's default): it has none of the "
-            "statistics that --std needs; refit it with rmr fit --keep-stats."
-        )
+            "statistics that --std needs; refit it with rmr fit --keep-stats "
+            "(or --calibrate)."
+        ) from None
 
 
 def std_kind(model):

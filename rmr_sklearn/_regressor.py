@@ -27,6 +27,7 @@ from rmr_sklearn._compat import Hidden, Interval, StrOptions, fit_context
 from rmr_sklearn._mapping import (
     MAPPING_DEFAULTS,
     MAPPING_PARAMETER_CONSTRAINTS,
+    block_sizes,
     feature_map_of,
     warn_if_scaling_does_not_suit,
 )
@@ -48,7 +49,7 @@ from rmr_sklearn._sgd import (
     sgd_start,
 )
 from rmr_sklearn._solve import CLOSED_FORM_SOLVERS
-from rmr_sklearn._stats import block_rows
+from rmr_sklearn._stats import block_rows, check_gram_fits_memory
 
 __all__ = ["RMRegressor", "average_of", "keeps_stats"]
 
@@ -676,6 +677,7 @@ class RMRegressor(
         """
         check_sgd_input(self.solver, X)
         self._penalty_weights()
+        self._check_statistics_fit_memory()
         keep_stats = keeps_stats(self)
         data = self._validate_training(
             X, y, sample_weight, reset=True, drop_zero_weight=True
@@ -687,6 +689,12 @@ class RMRegressor(
         mapping = self._mapping_for(data, params, weight_scale=weight_scale)
         model = self._fit_on(mapping, data, None)
         return self._set_model(model.compact() if keep_stats is False else model)
+
+    def _check_statistics_fit_memory(self):
+        """Refuse, before the weight-scale search (which may take long), M x
+        M statistics that cannot fit in memory; SGD keeps none."""
+        if self.solver != "sgd":
+            check_gram_fits_memory(sum(block_sizes(self.n_components)))
 
     @fit_context(prefer_skip_nested_validation=True)
     def fit_mapped(
@@ -782,6 +790,7 @@ class RMRegressor(
         """
         check_sgd_input(self.solver, X)
         self._penalty_weights()
+        self._check_statistics_fit_memory()
         first_call = not self.__sklearn_is_fitted__()
         data = self._validate_training(
             X, y, sample_weight, reset=first_call, drop_zero_weight=True

@@ -717,6 +717,13 @@ def test_user_errors_about_options(tmp_path, capsys):
         capsys, ["fit", xyz, "-o", model, "--n-components", 0], "--n-components"
     )
     _assert_user_error(capsys, ["fit", xyz, "-o", model, "--n-jobs", 0], "--n-jobs")
+    # Statistics larger than the memory: refused before the fit, on one line.
+    _assert_user_error(
+        capsys,
+        ["fit", xyz, "-o", model, "--n-components", 10**6],
+        "needs about",
+        "Use a smaller --n-components",
+    )
     # Options the model would ignore.
     for options, words in [
         (["--tiled", "--fill-holes"], "choose one"),

@@ -86,6 +86,28 @@ def test_integer_weights_equal_repeated_rows(data, solver):
     np.testing.assert_allclose(weighted.intercept_, repeated.intercept_, rtol=1e-10)
 
 
+def test_statistics_too_large_for_memory_are_refused_before_the_search(
+    data, monkeypatch
+):
+    # Before the weight-scale search, which on 600 rows of 20,000 features
+    # would run long before the statistics failed to allocate.
+    from rmr_sklearn import _base, _stats
+
+    X, y = data
+    monkeypatch.setattr(_stats, "available_memory", lambda: 2**30)
+
+    def no_search(*args, **kwargs):
+        raise AssertionError("the search ran")
+
+    monkeypatch.setattr(_base, "search_scale", no_search)
+    model = RMRegressor(n_components=20_000)
+    for fit in (model.fit, model.partial_fit):
+        with pytest.raises(MemoryError, match="n_components=20000 needs about"):
+            fit(X, y)
+    # SGD keeps no statistics.
+    RMRegressor(n_components=20_000, solver="sgd", max_iter=1).fit(X[:50], y[:50])
+
+
 def test_rows_of_zero_weight_are_absent_rows():
     # scikit-learn's convention, for the automatic choices (whose searches
     # subsample rows), the domain, the masks and the calibration too: the

@@ -47,6 +47,8 @@ _USER_ERRORS = (
     # scikit-learn's validation of the estimators' parameters word them
     (ValueError, _raised_in("rmr_sklearn", "sklearn")),
     (ImportError, _install_hint),  # an optional package our code needs
+    # our refusal of work that cannot fit in memory (it names the fix)
+    (MemoryError, _raised_in("rmr_sklearn")),
 )
 
 # The Python API's words in our messages, and the command's for them.
@@ -54,6 +56,7 @@ _OPTION_WORDS = {
     "drop_nan=True": "--drop-nan",
     "columns=(x, y, z)": "--columns X Y Z",
     "smaller blocks (spacing, shape)": "a smaller --block-size",
+    "Reduce n_components.": "Use a smaller --n-components.",
 }
 
 

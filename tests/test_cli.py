@@ -2,6 +2,7 @@ import argparse
 import errno
 import os
 import pickle
+import re
 import shutil
 import subprocess
 import sys
@@ -335,6 +336,29 @@ def test_grid_calibrated_std_and_interval_bounds(fitted, tmp_path, capsys):
     argv = ["grid", tmp_path / "small.skops", "--spacing", 50, "-o", tmp_path / "s.npy"]
     status, _, err = _run(capsys, *argv, "--std", "--interval", 0.9)
     assert status == 0, err
+
+
+def test_grid_std_in_pieces_says_its_cost_and_equals_predict(
+    fitted, tmp_path, capsys, monkeypatch
+):
+    # Pieces of at least _STD_PIECE_CELLS cells: here 100, for several.
+    from rmr_sklearn._cli import _grid
+
+    _, models = fitted
+    monkeypatch.setattr(_grid, "_STD_PIECE_CELLS", 100)
+    argv = ["grid", models["full.skops"], "--spacing", 40, "-o", tmp_path / "g.npy"]
+    status, _, err = _run(capsys, *argv, "--std", "--mask-distance", "none")
+    assert status == 0, err
+    model = load_model(models["full.skops"])
+    (x0, x1), (y0, y1) = model.domain_
+    xs = x0 + 40.0 * np.arange(int((x1 - x0) // 40) + 1)
+    ys = y0 + 40.0 * np.arange(int((y1 - y0) // 40) + 1)
+    cells = xs.size * ys.size
+    assert re.search(rf"--std at {cells:,} cells: about \d+ s \(n_cells", err), err
+    points = np.column_stack([np.tile(xs, ys.size), np.repeat(ys, xs.size)])
+    expected = model.predict(points, return_std=True)[1]
+    std = np.load(tmp_path / "g_std.npy")
+    np.testing.assert_allclose(std.ravel(), expected, rtol=1e-9)
 
 
 def test_a_grid_outside_the_domain_warns_on_one_line(fitted, tmp_path, capsys):

@@ -5,6 +5,7 @@ and a short CRS."""
 
 import os
 import pickle
+import re
 import shutil
 import subprocess
 import sys
@@ -168,8 +169,8 @@ def test_fit_saves_a_compact_model_and_std_needs_keep_stats(survey, tmp_path):
     assert os.path.getsize(full) > os.path.getsize(compact)
     result = _rmr("grid", full, "--spacing", 20, "--std", "-o", tmp_path / "g.npy")
     assert result.returncode == 0, result.stderr
-    # The cost is said up front (stderr is not a terminal: no bar).
-    assert "--std at" in result.stderr and "about" in result.stderr
+    # The cost is said (stderr is not a terminal: no bar): here one piece.
+    assert re.search(r"--std at [\d,]+ cells: [\d.e+-]+ s \(n_cells", result.stderr)
     assert "std time:" in result.stdout
     grid, std = np.load(tmp_path / "g.npy"), np.load(tmp_path / "g_std.npy")
     np.testing.assert_array_equal(np.isnan(grid), np.isnan(std))

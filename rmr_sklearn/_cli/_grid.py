@@ -29,8 +29,13 @@ GRID_SUFFIXES = (".tif", ".tiff", ".asc", ".npy", ".png")
 _MAX_GRID_CELLS = 100_000_000
 # The default mask: this many median point spacings from the nearest point.
 MASK_SPACINGS = 3
-# The standard deviations are computed in about this many pieces.
+# The standard deviations are computed in at most this many pieces, of at
+# least _STD_PIECE_CELLS cells: each piece builds the posterior again (a
+# factorisation of M x M, 0.1 s at M = 2000), which pieces of fewer cells
+# spent most of their time on, and which made the first piece's time, times
+# the pieces, up to 12 times the std's (64 cells: 12 s estimated, 1 s taken).
 _STD_PIECES = 20
+_STD_PIECE_CELLS = 50_000
 
 
 def default_mask_distance(model):
@@ -100,8 +105,8 @@ def _mask(args, model):
 
 def _std_in_pieces(model, xs, ys, masked, quiet, prog):
     """The standard deviations at the grid's cells not ``masked``, in
-    pieces, with an estimate of their cost after the first and a bar on a
-    terminal."""
+    pieces, with an estimate of their cost after the first (its time, when
+    it is the only one) and a bar on a terminal."""
     from rmr_sklearn._model import grid_points
 
     std = np.full((ys.size, xs.size), np.nan)
@@ -109,7 +114,8 @@ def _std_in_pieces(model, xs, ys, masked, quiet, prog):
     points = grid_points(xs, ys)
     if cells is not None:
         points = points[cells]
-    pieces = np.array_split(np.arange(len(points)), min(_STD_PIECES, len(points)))
+    n_pieces = min(_STD_PIECES, max(1, math.ceil(len(points) / _STD_PIECE_CELLS)))
+    pieces = np.array_split(np.arange(len(points)), n_pieces)
     bar = None
     start = time.perf_counter()
     values = []
@@ -119,14 +125,19 @@ def _std_in_pieces(model, xs, ys, masked, quiet, prog):
         for i, piece in enumerate(pieces):
             values.append(model.predict(points[piece], return_std=True)[1])
             if i == 0 and not quiet:
-                seconds = (time.perf_counter() - start) * len(points) / len(piece)
+                seconds = time.perf_counter() - start
+                cost = (
+                    f"{seconds:.2g} s"
+                    if n_pieces == 1
+                    else f"about {seconds * len(points) / len(piece):.0f} s"
+                )
                 print(
-                    f"{prog}: --std at {len(points):,} cells: about {seconds:.0f} s "
+                    f"{prog}: --std at {len(points):,} cells: {cost} "
                     "(n_cells x M**2 operations)",
                     file=sys.stderr,
                     flush=True,
                 )
-                bar = _bar(len(pieces), prog)
+                bar = _bar(len(pieces), prog) if n_pieces > 1 else None
             if bar is not None:
                 bar.update(1)
     if bar is not None:

@@ -748,6 +748,9 @@ def test_user_errors_about_options(tmp_path, capsys):
         "needs about",
         "Use a smaller --n-components",
     )
+    one = tmp_path / "one.xyz"
+    one.write_text("1 2 3\n")
+    _assert_user_error(capsys, ["fit", one, "-o", model], "one.xyz has 1 point")
     # Options the model would ignore.
     for options, words in [
         (["--tiled", "--fill-holes"], "choose one"),
@@ -881,6 +884,18 @@ def test_a_bug_keeps_its_traceback(monkeypatch):
     monkeypatch.setitem(commands, "info", broken_import)
     with pytest.raises(ImportError, match="no_such_name"):
         main(["info", "m.skops"])
+
+
+def test_a_reader_that_leaves_ends_the_command_quietly(capsys, monkeypatch):
+    # rmr info MODEL | head -2: as a command that SIGPIPE stops, no message.
+    from rmr_sklearn import _cli
+
+    def closed(args):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    monkeypatch.setattr(_cli, "_run", closed)
+    status, out, err = _run(capsys, "info", "model.skops")
+    assert status == 141 and err == ""
 
 
 def test_a_missing_optional_package_is_a_user_error(tmp_path, capsys, monkeypatch):

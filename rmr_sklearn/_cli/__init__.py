@@ -31,8 +31,10 @@ are imported to start: the commands, and numpy and scikit-learn with them,
 are imported when one runs.
 """
 
+import os
 import sys
 import warnings
+from contextlib import suppress
 
 from rmr_sklearn._cli._demo import demo
 from rmr_sklearn._cli._errors import show_warning, user_error
@@ -68,6 +70,13 @@ def main(argv=None):
         except KeyboardInterrupt:
             print(f"{prog}: interrupted", file=sys.stderr)
             return 130
+        except BrokenPipeError:
+            # The reader of our output left (rmr info MODEL | head -2): stop
+            # as a command killed by SIGPIPE does, without a message, and
+            # without a second error when Python flushes stdout at exit.
+            with suppress(OSError, ValueError):  # a stdout without a file
+                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return 128 + 13
         except Exception as exc:
             message = user_error(exc)
             if message is None:

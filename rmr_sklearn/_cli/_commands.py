@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from rmr_sklearn._cli._demo import demo
+from rmr_sklearn._cli._errors import UsageError
 from rmr_sklearn._cli._grid import grid_command
 from rmr_sklearn._cli._output import print_table, progress, size
 from rmr_sklearn._cli._steps import (
@@ -44,6 +45,10 @@ def _fit(args):
             'pip install "rmr_sklearn[cli]", or write a .pkl file.'
         )
     points = read(args, args.points)
+    if len(points.z) < 2:
+        raise UsageError(
+            f"{args.points} has {len(points.z)} point; a fit needs at least 2."
+        )
     X = points.X.astype(np.float32) if args.float32 else points.X
     if args.fill_holes:
         model = hole_filler(args, points)
@@ -61,7 +66,7 @@ def _fit(args):
     seconds = time.perf_counter() - start
     if args.calibrate:
         start = time.perf_counter()
-        with progress(len(points.z), args.quiet, "calibrate"):
+        with progress(len(points.z), args.quiet, args.prog):
             model.calibrate(X, points.z)
         calibrate_seconds = time.perf_counter() - start
     # A calibrated std multiplies the posterior's, which needs the statistics.

@@ -60,7 +60,7 @@ def demo(argv=None, *, args=None):
     )
     model = regressor(args)
     start = time.perf_counter()
-    with progress(len(y_train), args.quiet, "fit"):
+    with progress(len(y_train), args.quiet, args.prog):
         model.fit(X_train, y_train)
     fit_seconds = time.perf_counter() - start
     y_pred = model.predict(X_test)

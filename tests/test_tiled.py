@@ -122,11 +122,12 @@ def test_rows_of_zero_weight_are_absent_rows(survey):
     weighted.calibrate(X, y, sample_weight=weight)
     absent.calibrate(X[kept], y[kept])
     at = np.array([[2.0, 6.0], [8.0, 6.0]])
-    for left, right in zip(
-        weighted.predict(at, return_std=True),
-        absent.predict(at, return_std=True),
-        strict=True,
-    ):
+    # The first point lies in the zero-weight third: outside both domains.
+    with pytest.warns(UserWarning, match="1 of the 2 points to predict at lie outside"):
+        predicted = weighted.predict(at, return_std=True)
+    with pytest.warns(UserWarning, match="1 of the 2 points to predict at lie outside"):
+        expected = absent.predict(at, return_std=True)
+    for left, right in zip(predicted, expected, strict=True):
         np.testing.assert_allclose(left, right, rtol=1e-12)
 
 

@@ -668,7 +668,9 @@ class RMRegressor(
         y : array-like of shape (n_samples,) or (n_samples, n_targets)
             Target values.
         sample_weight : array-like of shape (n_samples,), default=None
-            Non-negative weights of the samples.
+            Non-negative weights of the samples. A row of zero weight is as
+            absent (scikit-learn's convention): it is left out, of the
+            automatic choices and of ``domain_`` too.
 
         Returns
         -------
@@ -781,7 +783,8 @@ class RMRegressor(
         y : array-like of shape (n_samples,) or (n_samples, n_targets)
             Its targets.
         sample_weight : array-like of shape (n_samples,), default=None
-            Non-negative weights of the batch's samples.
+            Non-negative weights of the batch's samples; a row of zero weight
+            is left out, as in ``fit``.
 
         Returns
         -------

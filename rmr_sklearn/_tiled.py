@@ -733,7 +733,9 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         y : array-like of shape (n_samples,) or (n_samples, n_targets)
             Target values (a dask array for a dask X, or numpy).
         sample_weight : array-like of shape (n_samples,), default=None
-            Non-negative weights of the samples.
+            Non-negative weights of the samples. A row of zero weight is as
+            absent (scikit-learn's convention): it is left out, of the
+            automatic choices and of ``domain_`` too.
 
         Returns
         -------
@@ -773,7 +775,8 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         y : array-like of shape (n_samples,) or (n_samples, n_targets)
             Its targets.
         sample_weight : array-like of shape (n_samples,), default=None
-            Non-negative weights of the batch's samples.
+            Non-negative weights of the batch's samples; a row of zero weight
+            is left out, as in ``fit``.
 
         Returns
         -------

@@ -187,6 +187,13 @@ class TrainingData:
         X, y, weight = dask.compute(self.X[rows], self.Y[rows], weight)
         return _finish_rows(X, y, weight, allow_all_zero=True)
 
+    def fitted_rows(self):
+        """X's numpy rows of positive weight: the domain is theirs, as a row
+        of zero weight is as good as absent (scikit-learn's convention)."""
+        if self.sample_weight.all():
+            return self.X
+        return self.X[self.sample_weight > 0]
+
     def penalty_rows(self, n_components, random_state, walked=False):
         """``(X, Y, sample_weight)`` of the rows an "auto" penalty is scored
         on (see :func:`~rmr_sklearn._choosing.penalty.penalty_rows`), or
@@ -267,9 +274,7 @@ class RMRBase:
                 )
             X, Y, sample_weight = X[fitted], Y[fitted], sample_weight[fitted]
         data = TrainingData(X, Y, sample_weight, np.ndim(y) == 1, is_dask=False)
-        # The domain is that of the rows fitted on: a row of zero weight is as
-        # good as absent (scikit-learn's convention), so it covers nothing.
-        data.box = bounding_box(X[sample_weight > 0])
+        data.box = bounding_box(data.fitted_rows())
         if reset:
             data.x_mean, data.x_scale = weighted_mean_and_scale(X, sample_weight)
             data.y_mean = np.average(Y, axis=0, weights=sample_weight)
@@ -299,10 +304,9 @@ class RMRBase:
         positive weight and, for 2-d inputs, their coverage raster; extended
         from ``previous`` (the model's own, when partial_fit adds a batch)."""
         if not data.is_dask:
-            fitted = data.X[data.sample_weight > 0]
             if previous is None:
-                return Domain.of_points(fitted, data.box)
-            return previous.extended(fitted, data.box)
+                return Domain.of_points(data.fitted_rows(), data.box)
+            return previous.extended(data.fitted_rows(), data.box)
         from rmr_sklearn._dask import dask_box, dask_coverage
 
         if data.box is None:

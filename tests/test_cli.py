@@ -751,6 +751,13 @@ def test_user_errors_about_options(tmp_path, capsys):
     one = tmp_path / "one.xyz"
     one.write_text("1 2 3\n")
     _assert_user_error(capsys, ["fit", one, "-o", model], "one.xyz has 1 point")
+    # Too few points for a spatial search: the fixes the command has.
+    _assert_user_error(
+        capsys,
+        ["fit", xyz, "-o", model, "--fill-holes"],
+        "interior blocks",
+        "use a smaller --block-size, or more points.",
+    )
     # Options the model would ignore.
     for options, words in [
         (["--tiled", "--fill-holes"], "choose one"),

@@ -384,6 +384,21 @@ def test_a_grid_outside_the_domain_warns_on_one_line(fitted, tmp_path, capsys):
     (line,) = err.splitlines()
     assert line.startswith("rmr: warning: ") and "outside the training domain" in line
     assert "--mask-distance" in line and "predict_grid" not in line
+    # rmr predict has no mask: it says what the values there are.
+    far = tmp_path / "far.xyz"
+    np.savetxt(far, [[5000.0, 5000.0], [500.0, 500.0]])
+    status, _, err = _run(
+        capsys,
+        "predict",
+        models["compact.pkl"],
+        far,
+        "-o",
+        tmp_path / "p.xyz",
+        "--allow-pickle",
+    )
+    (line,) = err.splitlines()
+    assert status == 0 and line.startswith("rmr: warning: 1 of 2 points lie outside")
+    assert "predictions are guesses" in line and "--mask-distance" not in line
 
 
 def test_las_crs_reaches_the_geotiff(tmp_path, capsys):

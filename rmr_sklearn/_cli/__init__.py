@@ -31,6 +31,7 @@ are imported to start: the commands, and numpy and scikit-learn with them,
 are imported when one runs.
 """
 
+import functools
 import os
 import sys
 import warnings
@@ -66,6 +67,7 @@ def main(argv=None):
         try:
             args = parser(argv[0]).parse_args(argv)
             prog = args.prog
+            warnings.showwarning = functools.partial(show_warning, command=args.command)
             _run(args)
         except KeyboardInterrupt:
             print(f"{prog}: interrupted", file=sys.stderr)

@@ -76,24 +76,30 @@ def user_error(exc):
     return " ".join(message.split()) or type(exc).__name__
 
 
-def show_warning(message, category, filename, lineno, file=None, line=None):
-    """Show a warning as one line, ``rmr: warning: ...``, in the command's
-    words where the Python API's would point elsewhere."""
+def show_warning(
+    message, category, filename, lineno, file=None, line=None, *, command=None
+):
+    """Show a warning as one line, ``rmr: warning: ...``, in the words of
+    ``command`` (the one running) where the Python API's would point
+    elsewhere."""
     text = " ".join(str(message).split())
     if category.__name__ == "OutsideDomainWarning":  # without importing numpy
-        text = _outside_domain(text)
+        text = _outside_domain(text, command)
     print(f"rmr: warning: {text}", file=sys.stderr)
 
 
-def _outside_domain(text):
+def _outside_domain(text, command):
     """The outside-domain warning for the command line: how many points, and
-    the option that masks them."""
+    what to do about them with ``command``."""
     match = re.match(r"(\d+) of the (\d+) points", text)
     if match is None:
         return text
     far, total = match.groups()
+    if command == "grid":
+        fix = "; rmr grid leaves such cells empty unless --mask-distance is none."
+    else:
+        fix = ", so their predictions are guesses (rmr info MODEL shows domain_)."
     return (
         f"{far} of {total} points lie outside the training domain, where the "
-        "model follows no data; rmr grid leaves such cells empty unless "
-        "--mask-distance is none."
+        f"model follows no data{fix}"
     )

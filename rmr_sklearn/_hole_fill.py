@@ -165,7 +165,8 @@ def cell_sums(X, Y, sample_weight, coverage, labels=None, n_groups=1):
     n_samples = len(X)
     weight = np.ones(n_samples) if sample_weight is None else sample_weight
     weight = np.asarray(weight, dtype=np.float64)
-    Y = np.asarray(Y, dtype=np.float64).reshape(n_samples, -1)
+    Y = np.asarray(Y, dtype=np.float64)
+    Y = Y[:, None] if Y.ndim == 1 else Y  # (n, T), also for a chunk of no rows
     labels = np.zeros(n_samples, np.intp) if labels is None else labels
     size = int(np.prod(coverage.shape))
     totals = None
@@ -231,16 +232,14 @@ def held_out_hole_fills(groups, plan):
 
 
 def _columns(rows, weight, targets, moments, target_moments):
-    """The per-row quantities a CellSums sums, as one (n, k) array."""
-    n = len(rows)
+    """The per-row quantities a CellSums sums, as one (n, k) array (the
+    widths spelt out: a reshape to (0, -1) has none)."""
+
+    def flat(values):
+        return values.reshape(len(values), int(np.prod(values.shape[1:])))
+
     return np.column_stack(
-        [
-            rows,
-            weight,
-            targets.reshape(n, -1),
-            moments.reshape(n, -1),
-            target_moments.reshape(n, -1),
-        ]
+        [rows, weight, flat(targets), flat(moments), flat(target_moments)]
     )
 
 

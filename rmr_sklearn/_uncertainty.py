@@ -305,7 +305,9 @@ class CalibratesPredictions:
                 for x, y, w in zip(
                     data.X.to_delayed()[:, 0],
                     Y.rechunk((data.X.chunks[0], -1)).to_delayed()[:, 0],
-                    weight.rechunk(data.X.chunks[0]).to_delayed(),
+                    # One tuple per dimension: a bare tuple of sizes would
+                    # be read as one size per dimension (uneven chunks).
+                    weight.rechunk((data.X.chunks[0],)).to_delayed(),
                     strict=True,
                 )
             ]

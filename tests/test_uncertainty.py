@@ -154,11 +154,21 @@ def test_cv_calibrates_its_best_estimator(holed):
     )
 
 
-def test_dask_gives_the_numpy_results(holed, calibrated):
+def _row_chunks(kind, n_rows):
+    """Even chunks of 700 rows, or uneven ones with an empty chunk (as a
+    boolean filter leaves them): the weights must be cut as the rows are."""
+    return 700 if kind == "even" else (300, 0, 500, n_rows - 800)
+
+
+@pytest.mark.parametrize("chunks", ["even", "uneven, one empty"])
+def test_dask_gives_the_numpy_results(holed, calibrated, chunks):
     da = pytest.importorskip("dask.array")
     X, y, X_hole, _ = holed
     model = small().fit(X, y)
-    model.calibrate(da.from_array(X, chunks=700), da.from_array(y, chunks=700))
+    rows = _row_chunks(chunks, len(X))
+    model.calibrate(
+        da.from_array(X, chunks=(rows, -1)), da.from_array(y, chunks=(rows,))
+    )
     np.testing.assert_allclose(
         model._uncertainty_calibration().ratios,
         calibrated._uncertainty_calibration().ratios,
@@ -262,11 +272,21 @@ def test_only_a_model_that_fills_its_holes_grows_with_the_variogram(
     assert unfilled._uncertainty_calibration().variogram_std is None
 
 
-def test_tiled_dask_calibration_is_the_numpy_one(holed, tiled_calibrated):
+@pytest.mark.parametrize("chunks", ["even", "uneven, one empty"])
+def test_tiled_dask_calibration_is_the_numpy_one(holed, tiled_calibrated, chunks):
     da = pytest.importorskip("dask.array")
     X, y, X_hole, _ = holed
+    rows = _row_chunks(chunks, len(X))
+    X_dask = da.from_array(X, chunks=(rows, -1))
+    y_dask = da.from_array(y, chunks=(rows,))
+    # Its fit too: the hole fill's cell sums of an empty chunk.
+    np.testing.assert_allclose(
+        tiled_small().fit(X_dask, y_dask).predict(X_hole),
+        tiled_small().fit(X, y).predict(X_hole),
+        rtol=1e-9,
+    )
     model = tiled_small().fit(X, y)
-    model.calibrate(da.from_array(X, chunks=700), da.from_array(y, chunks=700))
+    model.calibrate(X_dask, y_dask)
     np.testing.assert_allclose(
         model._uncertainty_calibration().variogram_std,
         tiled_calibrated._uncertainty_calibration().variogram_std,

@@ -177,10 +177,11 @@ class BlockKFold(BaseCrossValidator):
                 "column), not both."
             )
         if hasattr(X, "map_blocks") and hasattr(X, "compute"):
-            import dask
+            from rmr_sklearn._dask import dask_box
 
+            # Chunk by chunk: dask's own min and max fail on an empty chunk.
             X = X.astype(np.float64).rechunk({1: -1})
-            low, high = dask.compute(X.min(axis=0), X.max(axis=0))
+            low, high = dask_box(X, None).T
             if not (np.isfinite(low).all() and np.isfinite(high).all()):
                 raise ValueError("Input X contains NaN or infinity.")
         else:

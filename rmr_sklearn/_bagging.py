@@ -16,8 +16,13 @@ from sklearn.utils.metadata_routing import (
 from sklearn.utils.parallel import Parallel, delayed
 from sklearn.utils.validation import check_is_fitted
 
-from rmr_sklearn._base import DelegatesToFitted, RMRBase, engine_parameters
-from rmr_sklearn._choosing.penalty import penalty_weights_of
+from rmr_sklearn._base import (
+    DelegatesToFitted,
+    RMRBase,
+    engine_parameters,
+    mapping_seed,
+)
+from rmr_sklearn._choosing.penalty import penalty_rows, penalty_weights_of
 from rmr_sklearn._compat import (
     HasMethods,
     Interval,
@@ -391,12 +396,29 @@ class BaggedRMR(
             )
         references = self._references(data, mapping)
         stats = self._stats(mapping, data, *references, labels, n_groups=len(members))
-        return [
-            member.fit_mapped(
-                mapping, part, domain=domain, single_target=data.single_target
-            ).compact()
-            for member, part in zip(members, stats, strict=True)
-        ]
+        n_components = feature_map_of(mapping).n_components
+        fitted = []
+        for member, part, rows in zip(
+            members, stats, subsets_of(labels, len(members)), strict=True
+        ):
+            # An "auto" penalty is scored on the rows a numpy member chooses
+            # from its own (only they are computed), else by GCV as it is:
+            # by GCV alone, two of three members' penalties differed.
+            scored = None
+            if member.alpha == "auto":
+                seed = mapping_seed(member.random_state)
+                scored = penalty_rows(len(rows), n_components, seed)
+            if scored is None:
+                member.fit_mapped(
+                    mapping, part, domain=domain, single_target=data.single_target
+                )
+            else:
+                X, y, sample_weight = _member_rows(data, rows[scored])
+                member.fit_mapped(
+                    mapping, part, X=X, y=y, sample_weight=sample_weight, domain=domain
+                )
+            fitted.append(member.compact())
+        return fitted
 
     # -- public API ---------------------------------------------------------
 

@@ -198,6 +198,22 @@ def test_bagged_on_dask_arrays_equals_numpy_fit(client, data, no_gather, combine
         assert_allclose(rows, numpy_rows)
 
 
+@pytest.mark.parametrize("n_estimators", [3, 5])
+def test_bagged_dask_members_choose_the_numpy_auto_penalties(
+    client, data, n_estimators
+):
+    # Each member's "auto" penalty is scored on the rows a numpy member
+    # picks from its own (by GCV alone, on the statistics, they differed).
+    X, Y, sample_weight = data
+    model = BaggedRMR(
+        RMRegressor(n_components=60), n_estimators=n_estimators, random_state=0
+    )
+    numpy_fit = clone(model).fit(X, Y, sample_weight=sample_weight)
+    dask_fit = clone(model).fit(*_as_dask(X, Y, sample_weight))
+    assert_allclose(dask_fit.estimators_alpha_, numpy_fit.estimators_alpha_, rtol=1e-9)
+    assert_allclose(dask_fit.coef_, numpy_fit.coef_, rtol=1e-7, atol=1e-9)
+
+
 def test_bagged_dask_split_is_the_numpy_split_of_the_rows_values(
     client, data, no_gather
 ):

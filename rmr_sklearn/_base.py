@@ -305,8 +305,10 @@ class RMRBase:
         from ``previous`` (the model's own, when partial_fit adds a batch)."""
         if not data.is_dask:
             if previous is None:
-                return Domain.of_points(data.fitted_rows(), data.box)
-            return previous.extended(data.fitted_rows(), data.box)
+                raster = self._raster_box(data.box)
+                return Domain.of_points(data.fitted_rows(), data.box, raster)
+            raster = self._raster_box(merge_boxes(previous.box, data.box))
+            return previous.extended(data.fitted_rows(), data.box, raster)
         from rmr_sklearn._dask import dask_box, dask_coverage
 
         if data.box is None:
@@ -315,10 +317,17 @@ class RMRBase:
         box = data.box if previous is None else merge_boxes(previous.box, data.box)
         if data.X.shape[1] != 2:
             return Domain(box)
-        coverage = dask_coverage(data.X, data.sample_weight, box)
+        raster = self._raster_box(box)
+        coverage = dask_coverage(data.X, data.sample_weight, raster)
         if previous is not None:
-            coverage = coverage.merged(previous.coverage.centres(), box)
+            coverage = coverage.merged(previous.coverage.centres(), raster)
         return Domain(box, coverage)
+
+    def _raster_box(self, box):
+        """The box the coverage raster of a domain of box ``box`` is laid
+        over: ``box`` itself, unless the estimator knows its extent before
+        the data (see TiledRMR)."""
+        return box
 
     def _chunk_validator(self):
         return functools.partial(validate_chunk, type(self).__name__)

@@ -162,20 +162,25 @@ class Domain:
     coverage: Coverage | None = None
 
     @classmethod
-    def of_points(cls, X, box=None):
+    def of_points(cls, X, box=None, raster_box=None):
         """The domain of the rows X (numpy), of bounding box ``box`` when
-        known already."""
+        known already, its coverage raster over ``raster_box`` (which holds
+        ``box``; None is ``box``)."""
         box = bounding_box(X) if box is None else box
-        coverage = Coverage.of_points(X, box) if X.shape[1] == 2 else None
+        raster_box = box if raster_box is None else raster_box
+        coverage = Coverage.of_points(X, raster_box) if X.shape[1] == 2 else None
         return cls(box, coverage)
 
-    def extended(self, X, box=None):
+    def extended(self, X, box=None, raster_box=None):
         """The domain of this one's rows and the numpy rows X (of bounding
-        box ``box`` when known already)."""
+        box ``box`` when known already), its raster over ``raster_box`` (None:
+        the merged box)."""
         box = merge_boxes(self.box, bounding_box(X) if box is None else box)
         if self.coverage is None:
             return Domain(box)
-        return Domain(box, self.coverage.merged(X, box))
+        return Domain(
+            box, self.coverage.merged(X, box if raster_box is None else raster_box)
+        )
 
     def n_outside(self, X):
         """How many rows of X lie far outside the box (see

@@ -362,6 +362,16 @@ class TiledRMR(BlendsTiles, RMRBase, MultiOutputMixin, RegressorMixin, BaseEstim
         bounds_mean_and_scale(estimator.input_bounds, self.n_features_in_)
         return np.asarray(estimator.input_bounds, dtype=np.float64)
 
+    def _raster_box(self, box):
+        # With input_bounds, the coverage raster (and the hole fill solved on
+        # it) is laid over them from the first batch, as the tiles are, so
+        # that a stream's fill is one fit's: relaid over each batch's merged
+        # box, 6 batches differed from one fit by 0.0102 (of a range of 4.1).
+        bounds = self._get_estimator().input_bounds
+        if bounds is None:
+            return box
+        return merge_boxes(np.asarray(bounds, dtype=np.float64), box)
+
     def _tiling_for(self, box, data_box, n_rows, coverage, n_components):
         """The tiles over ``box`` (see ``tile_size``), for data of box
         ``data_box`` and ``coverage`` with ``n_rows`` weighted rows; a

@@ -246,6 +246,24 @@ def test_partial_fit_batches_equal_one_fit(survey, multi_output, weighted):
     np.testing.assert_allclose(stream.predict(X), whole.predict(X), atol=1e-9)
 
 
+def test_a_stream_in_strips_with_input_bounds_equals_one_fit(survey):
+    # Batches in strips of x: the first covers a sixth of the box. The tiles
+    # and the hole fill's raster are laid over input_bounds from the first
+    # batch, so the blend, fill included, is one fit's (the fill's raster,
+    # relaid over each merged box, moved predictions by 1e-2 of a range of 4).
+    X, y = survey
+    whole = TiledRMR(_fixed_tile(), tile_size=4.0, random_state=0).fit(X, y)
+    stream = TiledRMR(_fixed_tile(), tile_size=4.0, random_state=0)
+    for rows in np.array_split(np.argsort(X[:, 0]), 6):
+        stream.partial_fit(X[rows], y[rows])
+    assert stream.hole_fill_ is not None
+    np.testing.assert_array_equal(stream.hole_fill_.values, whole.hole_fill_.values)
+    grid = np.linspace(0, 12, 40)
+    np.testing.assert_allclose(
+        stream.predict_grid(grid, grid), whole.predict_grid(grid, grid), atol=1e-9
+    )
+
+
 def test_partial_fit_after_fit_continues_it(survey):
     X, y = survey
     whole = TiledRMR(_fixed_tile(), tile_size=4.0, random_state=0).fit(X, y)

@@ -96,7 +96,11 @@ def _outside_domain(text, command):
         return text
     far, total = match.groups()
     if command == "grid":
-        fix = "; rmr grid leaves such cells empty unless --mask-distance is none."
+        # It warns only without a mask (predict_grid masks them silently).
+        fix = (
+            "; rmr grid leaves such cells empty with --mask-distance auto (the "
+            "default) or D."
+        )
     else:
         fix = ", so their predictions are guesses (rmr info MODEL shows domain_)."
     return (

@@ -381,8 +381,8 @@ def _fit_options(fit):
         "RMRegressorCV over a coarse and a fine block of features (M/4 and "
         "3M/4, normal weights), their scales and penalties scored on spatial "
         "blocks held out whole (--block-size) among the candidates within 2%% "
-        "of the best at random gaps; several passes over the data, so several "
-        "times the cost of a plain fit",
+        "of the best at random gaps; its search costs tens "
+        "to hundreds of plain fits (minutes on a few thousand points)",
     )
     fit.add_argument(
         "--block-size",
@@ -505,7 +505,7 @@ def _demo_options(demo):
     demo.add_argument(
         "--seed", type=_seed, default=0, help="seed of the split and the mapping"
     )
-    _quiet(demo, "progress bar")
+    _quiet(demo, "progress")
 
 
 # Each command: its one-line help, its description and its options.
@@ -544,10 +544,10 @@ _COMMANDS = {
     ),
     "demo": (
         "fit the jacksboro DEM and report the accuracy",
-        "Fit RMRegressor on a random share of the cells of the jacksboro DEM "
-        "that matplotlib ships (or of the points of --data) and print the test "
-        "RMSE, R^2, the fit time and the compact model's size against the point "
-        "cloud's.",
+        "Fit a TiledRMR (with --global one RMRegressor) on a random share of "
+        "the cells of the jacksboro DEM that matplotlib ships (or of the points "
+        "of --data) and print the test RMSE beside linear griddata's, R^2, the "
+        "fit time and the compact model's size against the point cloud's.",
         _demo_options,
     ),
 }

@@ -241,6 +241,12 @@ def test_predict_at_points_without_z(fitted, tmp_path, capsys, layout):
         "1",
     )
     assert status == 0, err
+    # One column, or four, is not x and y (and z): the reader says so.
+    for columns in (["0"], ["0", "1", "2", "3"]):
+        argv = ["predict", models["full.skops"], query, "-o", out_path, "--force"]
+        _assert_user_error(
+            capsys, [*argv, "--columns", *columns], "--columns must give 2 or 3"
+        )
     # A fit needs the z.
     status, _, err = _run(capsys, "fit", query, "-o", tmp_path / "m.skops", *FAST)
     if layout != "some z missing":

@@ -55,6 +55,7 @@ _USER_ERRORS = (
 _OPTION_WORDS = {
     "drop_nan=True": "--drop-nan",
     "columns=(x, y, z)": "--columns X Y Z",
+    "columns must ": "--columns must ",
     # (the command has no option for the folds: more points is its other fix)
     "smaller blocks (spacing, shape) or fewer folds": "a smaller --block-size, or "
     "more points",

@@ -203,12 +203,7 @@ def read(args, path, *, z_optional=False):
                 "--columns applies to text point files "
                 f"({', '.join(_TEXT_POINT_SUFFIXES)}); {path!r} is not one."
             )
-        if len(args.columns) not in (2, 3):
-            raise UsageError(
-                f"--columns takes the x and y columns, and z if there is one; got "
-                f"{len(args.columns)}."
-            )
-        kwargs["columns"] = args.columns
+        kwargs["columns"] = args.columns  # how many, the reader checks
     if z_optional and is_text:
         kwargs["z_optional"] = True
     return read_points(path, **kwargs)
